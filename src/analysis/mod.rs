@@ -1,0 +1,1 @@
+//! Measurement statistics: the pressure filter, time averages, confidence intervals, GUM budgets.

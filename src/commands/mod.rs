@@ -1,0 +1,4 @@
+//! One file per subcommand: argument structs and the glue from arguments to the library.
+pub mod ci;
+pub mod gum;
+pub mod relax;

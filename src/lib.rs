@@ -1,0 +1,3 @@
+//! fvp: the particle method with finite-volume techniques of Hibi, Yabushita & Tsutsui for incompressible
+//! free-surface flow, and the measurement statistics used to validate it.
+pub mod analysis;

@@ -1,0 +1,45 @@
+//! `fvp`: the command-line edge. Every subcommand parses its arguments into a plain struct and calls the
+//! library; errors are reported as one line (what, where, how to fix) with a non-zero exit code.
+
+mod commands;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "fvp", version, about = "Particle method with finite-volume techniques for violent free-surface flows")]
+struct Cli {
+    /// Worker threads for the parallel parts (default: all cores).
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Still-water relaxation: settle the water behind the gate, write DIR/relax.h5 and DIR/relax.json.
+    Relax(commands::relax::RelaxArgs),
+    /// GUM (JCGM 100:2008) uncertainty budget from a TOML budget file.
+    Gum(commands::gum::GumArgs),
+    /// Student-t confidence interval (eq. 10 of Hibi et al.) of per-trial values.
+    Ci(commands::ci::CiArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global() {
+            eprintln!("error: cannot set up {n} worker threads: {e}");
+            std::process::exit(2);
+        }
+    }
+    let result = match cli.command {
+        Command::Relax(a) => commands::relax::run(a),
+        Command::Gum(a) => commands::gum::run(a),
+        Command::Ci(a) => commands::ci::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
