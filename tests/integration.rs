@@ -1,2 +1,4 @@
-//! End-to-end tests of fvp's stages, one submodule per concern.
-mod analysis;
+//! End-to-end tests of fvp's stages, one submodule per concern (files under tests/integration/).
+mod integration {
+    mod analysis;
+}
