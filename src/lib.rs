@@ -1,3 +1,6 @@
 //! fvp: the particle method with finite-volume techniques of Hibi, Yabushita & Tsutsui for incompressible
 //! free-surface flow, and the measurement statistics used to validate it.
 pub mod analysis;
+pub mod case;
+pub mod method;
+pub mod scene;

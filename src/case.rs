@@ -1,0 +1,588 @@
+//! Case files: the TOML description of a scene, its physics, the method options and the stage settings.
+//!
+//! Every table denies unknown keys, so a misspelt key is an error that names it; every number carries its
+//! unit in its name, and [`Case::validate`] rejects values outside their range with the range in the message.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use thiserror::Error;
+
+/// What is wrong with a case file: where (the file, the key) and how to fix it.
+#[derive(Debug, Error)]
+pub enum CaseError {
+    #[error("cannot read case file {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("case file {path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("case file {path}: `{key}` = {value}: {why}")]
+    Invalid {
+        path: String,
+        key: String,
+        value: String,
+        why: String,
+    },
+}
+
+/// Space dimension of the model: 3 (spheres, the 2021 paper) or 2 (circles, the 2018 predecessor paper).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "u8", into = "u8")]
+pub enum Dimension {
+    Two,
+    Three,
+}
+
+impl TryFrom<u8> for Dimension {
+    type Error = String;
+    fn try_from(v: u8) -> Result<Self, String> {
+        match v {
+            2 => Ok(Dimension::Two),
+            3 => Ok(Dimension::Three),
+            _ => Err(format!("dimension must be 2 or 3, got {v}")),
+        }
+    }
+}
+impl From<Dimension> for u8 {
+    fn from(d: Dimension) -> u8 {
+        match d {
+            Dimension::Two => 2,
+            Dimension::Three => 3,
+        }
+    }
+}
+
+/// A whole case file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    /// Case name: names the default output folder `runs/<name>/`.
+    pub name: String,
+    /// 2 or 3. In 2D the model lives in the x-z plane (x along the tank, z up).
+    pub dimension: Dimension,
+    pub particles: ParticleSpec,
+    #[serde(default)]
+    pub fluid: FluidSpec,
+    pub tank: TankSpec,
+    /// Water blocks, each filled with particles on the lattice.
+    #[serde(default, rename = "water")]
+    pub water: Vec<BoxSpec>,
+    /// Box obstacles standing on the floor (wall particles).
+    #[serde(default, rename = "obstacle")]
+    pub obstacles: Vec<BoxSpec>,
+    /// The gate holding the water until the dam breaks.
+    #[serde(default)]
+    pub gate: Option<GateSpec>,
+    #[serde(default)]
+    pub time: TimeSpec,
+    #[serde(default)]
+    pub method: MethodOptions,
+    #[serde(default)]
+    pub solver: SolverOptions,
+    #[serde(default)]
+    pub relax: RelaxSpec,
+}
+
+/// Particle lattice.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticleSpec {
+    /// D, the mean inter-particle distance (eq. 8), in metres.
+    pub spacing_m: f64,
+    /// Layers of wall particles behind every wall face; r_e = 3.1 D needs 3 (METHOD.md section 5).
+    #[serde(default = "default_wall_layers")]
+    pub wall_layers: usize,
+    /// Effective radius over D (eq. 9: 3.1).
+    #[serde(default = "default_re_over_d")]
+    pub effective_radius_over_spacing: f64,
+}
+fn default_wall_layers() -> usize {
+    3
+}
+fn default_re_over_d() -> f64 {
+    3.1
+}
+
+/// Fluid properties and gravity.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidSpec {
+    /// rho, kg/m^3.
+    #[serde(default = "default_rho")]
+    pub density_kgpm3: f64,
+    /// nu, m^2/s (water at 20 degC: 1.0e-6); 0 skips the viscous term.
+    #[serde(default = "default_nu")]
+    pub kinematic_viscosity_m2ps: f64,
+    /// g, m/s^2, acting along -z.
+    #[serde(default = "default_g")]
+    pub gravity_mps2: f64,
+}
+fn default_rho() -> f64 {
+    1000.0
+}
+fn default_nu() -> f64 {
+    1.0e-6
+}
+fn default_g() -> f64 {
+    9.81
+}
+impl Default for FluidSpec {
+    fn default() -> Self {
+        FluidSpec {
+            density_kgpm3: default_rho(),
+            kinematic_viscosity_m2ps: default_nu(),
+            gravity_mps2: default_g(),
+        }
+    }
+}
+
+/// A box tank with its inner corner at the origin: x along the tank, y across (3D only), z up.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TankSpec {
+    /// Inner length along x, m.
+    pub length_m: f64,
+    /// Inner height along z, m.
+    pub height_m: f64,
+    /// Inner depth along y, m (3D; ignored in 2D).
+    #[serde(default)]
+    pub depth_m: Option<f64>,
+    /// A lid on top (closed tank). Default: open.
+    #[serde(default)]
+    pub closed: bool,
+}
+
+/// An axis-aligned box given by its extent along each axis, m. `y_m` defaults to the tank's full depth.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSpec {
+    pub x_m: [f64; 2],
+    #[serde(default)]
+    pub y_m: Option<[f64; 2]>,
+    pub z_m: [f64; 2],
+}
+
+/// The gate: a plane of wall particles across the tank at `x_m` (the face on the water side).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GateSpec {
+    /// Position of the gate's upstream face, m.
+    pub x_m: f64,
+    /// Gate height, m (default: the tank height).
+    #[serde(default)]
+    pub height_m: Option<f64>,
+    /// Layers of gate particles (default: the wall layers).
+    #[serde(default)]
+    pub layers: Option<usize>,
+}
+
+/// The time policy.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeSpec {
+    /// `fixed` (the paper: dt = 1e-4 s) or `courant` (dt = C D / max|v| within bounds).
+    #[serde(default)]
+    pub policy: TimePolicy,
+    /// The fixed step, s.
+    #[serde(default = "default_dt")]
+    pub dt_s: f64,
+    /// Courant number C for the adaptive policy.
+    #[serde(default = "default_courant")]
+    pub courant: f64,
+    /// Smallest and largest dt of the adaptive policy, s.
+    #[serde(default = "default_dt_min")]
+    pub dt_min_s: f64,
+    #[serde(default = "default_dt_max")]
+    pub dt_max_s: f64,
+}
+fn default_dt() -> f64 {
+    1.0e-4
+}
+fn default_courant() -> f64 {
+    0.2
+}
+fn default_dt_min() -> f64 {
+    1.0e-6
+}
+fn default_dt_max() -> f64 {
+    1.0e-3
+}
+impl Default for TimeSpec {
+    fn default() -> Self {
+        TimeSpec {
+            policy: TimePolicy::Fixed,
+            dt_s: default_dt(),
+            courant: default_courant(),
+            dt_min_s: default_dt_min(),
+            dt_max_s: default_dt_max(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TimePolicy {
+    #[default]
+    Fixed,
+    Courant,
+}
+
+/// The angle in dS_ij (eq. 7): the half-angle of the cone from centre i tangent to sphere j.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AngleFunction {
+    /// beta = arcsin(min(1, R/r)): the exact tangent-cone half-angle (default).
+    #[default]
+    Arcsin,
+    /// beta = arctan(R/r).
+    Arctan,
+    /// beta = R/r (small-angle reading).
+    Ratio,
+}
+
+/// kappa_ij of the Laplacian (METHOD.md section 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LaplacianForm {
+    /// kappa = 1 / r_ij, as in eq. 6 (overestimates a quadratic field by c = 1.213 in 3D).
+    #[default]
+    Paper,
+    /// kappa = 2 R / r_ij^2: consistent with the divergence of the gradient on a lattice.
+    Corrected,
+}
+
+/// How the viscous term of eq. 5 is integrated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ViscosityScheme {
+    /// v* += dt nu L(v) / V, explicit (default; skipped when nu = 0).
+    #[default]
+    Explicit,
+    /// (I - dt nu L / V) v* = v^n + dt K, solved by CG (eq. 5 of the paper).
+    Implicit,
+    /// No viscous term whatever nu is.
+    Off,
+}
+
+/// Method options (METHOD.md sections 2, 3 and 6). The defaults are the paper's method ("paper" mode):
+/// every remedy is off.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MethodOptions {
+    #[serde(default)]
+    pub angle: AngleFunction,
+    #[serde(default)]
+    pub laplacian: LaplacianForm,
+    #[serde(default)]
+    pub viscosity: ViscosityScheme,
+    /// Clamp lambda_ij = R / r_ij at 1 so that the face pressure never extrapolates (r_ij < R).
+    #[serde(default)]
+    pub clamp_lambda: bool,
+    /// gamma of the density term gamma (rho / dt^2) V max(S_i/A - 1, 0) added to the source (0 = off).
+    #[serde(default)]
+    pub density_correction: f64,
+    /// Clip negative pressures at 0 after the solve.
+    #[serde(default)]
+    pub clip_negative_pressure: bool,
+    /// Collision step below `collision_distance_over_spacing` D with restitution `collision_restitution`.
+    #[serde(default)]
+    pub collision: bool,
+    #[serde(default = "default_collision_distance")]
+    pub collision_distance_over_spacing: f64,
+    #[serde(default = "default_restitution")]
+    pub collision_restitution: f64,
+}
+fn default_collision_distance() -> f64 {
+    0.5
+}
+fn default_restitution() -> f64 {
+    0.2
+}
+impl Default for MethodOptions {
+    fn default() -> Self {
+        MethodOptions {
+            angle: AngleFunction::Arcsin,
+            laplacian: LaplacianForm::Paper,
+            viscosity: ViscosityScheme::Explicit,
+            clamp_lambda: false,
+            density_correction: 0.0,
+            clip_negative_pressure: false,
+            collision: false,
+            collision_distance_over_spacing: default_collision_distance(),
+            collision_restitution: default_restitution(),
+        }
+    }
+}
+
+/// The pressure solver.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverOptions {
+    /// Stop when ||b - A x|| <= tolerance ||b|| (relative residual).
+    #[serde(default = "default_tol")]
+    pub tolerance: f64,
+    /// A solve that needs more iterations stops the run with an error.
+    #[serde(default = "default_max_iter")]
+    pub max_iterations: usize,
+}
+fn default_tol() -> f64 {
+    1.0e-8
+}
+fn default_max_iter() -> usize {
+    2000
+}
+impl Default for SolverOptions {
+    fn default() -> Self {
+        SolverOptions {
+            tolerance: default_tol(),
+            max_iterations: default_max_iter(),
+        }
+    }
+}
+
+/// The stop rule of the still-water relaxation: stop once, after `min_time_s`, both the mean kinetic
+/// energy per unit mass and the relative change of the fitted bottom pressure over the last `window_s`
+/// stay below their thresholds; give up (settled = false) at `end_time_s`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RelaxSpec {
+    #[serde(default = "default_relax_min")]
+    pub min_time_s: f64,
+    #[serde(default = "default_relax_end")]
+    pub end_time_s: f64,
+    #[serde(default = "default_relax_window")]
+    pub window_s: f64,
+    /// Threshold of 0.5 <|v|^2> over fluid particles, J/kg.
+    #[serde(default = "default_relax_ke")]
+    pub kinetic_energy_jpkg: f64,
+    /// Threshold of |max - min| / mean of the fitted bottom pressure over the window.
+    #[serde(default = "default_relax_dp")]
+    pub pressure_change_rel: f64,
+}
+fn default_relax_min() -> f64 {
+    0.2
+}
+fn default_relax_end() -> f64 {
+    3.0
+}
+fn default_relax_window() -> f64 {
+    0.05
+}
+fn default_relax_ke() -> f64 {
+    2.0e-4
+}
+fn default_relax_dp() -> f64 {
+    2.0e-3
+}
+impl Default for RelaxSpec {
+    fn default() -> Self {
+        RelaxSpec {
+            min_time_s: default_relax_min(),
+            end_time_s: default_relax_end(),
+            window_s: default_relax_window(),
+            kinetic_energy_jpkg: default_relax_ke(),
+            pressure_change_rel: default_relax_dp(),
+        }
+    }
+}
+
+impl Case {
+    /// Reads, parses and validates a case file.
+    pub fn load(path: &Path) -> Result<(Case, String), CaseError> {
+        let text = std::fs::read_to_string(path).map_err(|e| CaseError::Read {
+            path: path.display().to_string(),
+            source: e,
+        })?;
+        let case = Case::parse(&text, &path.display().to_string())?;
+        Ok((case, text))
+    }
+
+    /// Parses and validates case text; `origin` names it in messages.
+    pub fn parse(text: &str, origin: &str) -> Result<Case, CaseError> {
+        let case: Case = toml::from_str(text).map_err(|e| CaseError::Parse {
+            path: origin.to_string(),
+            message: e.to_string().trim().replace('\n', " "),
+        })?;
+        case.validate(origin)?;
+        Ok(case)
+    }
+
+    /// Depth along y that the model uses: the tank depth in 3D, one spacing in 2D.
+    pub fn depth(&self) -> f64 {
+        match self.dimension {
+            Dimension::Three => self.tank.depth_m.unwrap_or(0.0),
+            Dimension::Two => self.particles.spacing_m,
+        }
+    }
+
+    /// Checks every value against its range; the first violation is returned.
+    pub fn validate(&self, origin: &str) -> Result<(), CaseError> {
+        let bad = |key: &str, value: String, why: &str| CaseError::Invalid {
+            path: origin.to_string(),
+            key: key.to_string(),
+            value,
+            why: why.to_string(),
+        };
+        let positive = |key: &str, v: f64| -> Result<(), CaseError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(key, format!("{v}"), "must be a finite number > 0"))
+            }
+        };
+        let in_range = |key: &str, v: f64, lo: f64, hi: f64| -> Result<(), CaseError> {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(bad(key, format!("{v}"), &format!("must lie in [{lo}, {hi}]")))
+            }
+        };
+        if self.name.trim().is_empty()
+            || self
+                .name
+                .chars()
+                .any(|c| !(c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.'))
+        {
+            return Err(bad(
+                "name",
+                format!("{:?}", self.name),
+                "must be non-empty and use only letters, digits, '_', '-', '.' (it names the output folder)",
+            ));
+        }
+        let d = self.particles.spacing_m;
+        positive("particles.spacing_m", d)?;
+        in_range(
+            "particles.effective_radius_over_spacing",
+            self.particles.effective_radius_over_spacing,
+            1.5,
+            6.0,
+        )?;
+        if self.particles.wall_layers == 0 || self.particles.wall_layers > 8 {
+            return Err(bad(
+                "particles.wall_layers",
+                self.particles.wall_layers.to_string(),
+                "must lie in [1, 8] (3 covers r_e = 3.1 D)",
+            ));
+        }
+        positive("fluid.density_kgpm3", self.fluid.density_kgpm3)?;
+        in_range(
+            "fluid.kinematic_viscosity_m2ps",
+            self.fluid.kinematic_viscosity_m2ps,
+            0.0,
+            1.0,
+        )?;
+        in_range("fluid.gravity_mps2", self.fluid.gravity_mps2, 0.0, 1000.0)?;
+        positive("tank.length_m", self.tank.length_m)?;
+        positive("tank.height_m", self.tank.height_m)?;
+        let depth = match (self.dimension, self.tank.depth_m) {
+            (Dimension::Three, None) => {
+                return Err(bad(
+                    "tank.depth_m",
+                    "(missing)".into(),
+                    "a 3D case needs the tank depth along y",
+                ))
+            }
+            (Dimension::Three, Some(v)) => {
+                positive("tank.depth_m", v)?;
+                v
+            }
+            (Dimension::Two, _) => d,
+        };
+        for (axis, len) in [
+            ("tank.length_m", self.tank.length_m),
+            ("tank.height_m", self.tank.height_m),
+        ] {
+            if len < 2.0 * d {
+                return Err(bad(
+                    axis,
+                    format!("{len}"),
+                    "must be at least two particle spacings",
+                ));
+            }
+        }
+        if self.water.is_empty() {
+            return Err(bad(
+                "water",
+                "(none)".into(),
+                "a case needs at least one [[water]] block",
+            ));
+        }
+        let lim = [self.tank.length_m, depth, self.tank.height_m];
+        for (kind, list) in [("water", &self.water), ("obstacle", &self.obstacles)] {
+            for (k, b) in list.iter().enumerate() {
+                let y = b.y_m.unwrap_or([0.0, depth]);
+                for (ax, r, l) in [("x_m", b.x_m, lim[0]), ("y_m", y, lim[1]), ("z_m", b.z_m, lim[2])] {
+                    if self.dimension == Dimension::Two && ax == "y_m" {
+                        continue;
+                    }
+                    let key = format!("{kind}[{k}].{ax}");
+                    if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
+                        return Err(bad(&key, format!("{r:?}"), "must be [min, max] with min < max"));
+                    }
+                    if r[0] < -1e-12 || r[1] > l + 1e-12 {
+                        return Err(bad(
+                            &key,
+                            format!("{r:?}"),
+                            &format!("must lie inside the tank, [0, {l}] m"),
+                        ));
+                    }
+                    if r[1] - r[0] < 0.5 * d {
+                        return Err(bad(&key, format!("{r:?}"), "is thinner than half a particle spacing"));
+                    }
+                }
+            }
+        }
+        if let Some(g) = &self.gate {
+            if !(g.x_m > 0.0 && g.x_m < self.tank.length_m) {
+                return Err(bad(
+                    "gate.x_m",
+                    format!("{}", g.x_m),
+                    &format!("must lie inside the tank, (0, {}) m", self.tank.length_m),
+                ));
+            }
+            if let Some(h) = g.height_m {
+                positive("gate.height_m", h)?;
+            }
+            if let Some(l) = g.layers {
+                if l == 0 || l > 8 {
+                    return Err(bad("gate.layers", l.to_string(), "must lie in [1, 8]"));
+                }
+            }
+        }
+        positive("time.dt_s", self.time.dt_s)?;
+        in_range("time.courant", self.time.courant, 1e-3, 2.0)?;
+        positive("time.dt_min_s", self.time.dt_min_s)?;
+        positive("time.dt_max_s", self.time.dt_max_s)?;
+        if self.time.dt_min_s > self.time.dt_max_s {
+            return Err(bad(
+                "time.dt_min_s",
+                format!("{}", self.time.dt_min_s),
+                "must not exceed time.dt_max_s",
+            ));
+        }
+        in_range("method.density_correction", self.method.density_correction, 0.0, 10.0)?;
+        in_range(
+            "method.collision_distance_over_spacing",
+            self.method.collision_distance_over_spacing,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "method.collision_restitution",
+            self.method.collision_restitution,
+            0.0,
+            1.0,
+        )?;
+        in_range("solver.tolerance", self.solver.tolerance, 1e-14, 1e-2)?;
+        if self.solver.max_iterations == 0 {
+            return Err(bad("solver.max_iterations", "0".into(), "must be at least 1"));
+        }
+        positive("relax.end_time_s", self.relax.end_time_s)?;
+        in_range("relax.min_time_s", self.relax.min_time_s, 0.0, self.relax.end_time_s)?;
+        positive("relax.window_s", self.relax.window_s)?;
+        positive("relax.kinetic_energy_jpkg", self.relax.kinetic_energy_jpkg)?;
+        positive("relax.pressure_change_rel", self.relax.pressure_change_rel)?;
+        Ok(())
+    }
+}

@@ -1,0 +1,387 @@
+//! The particle method with finite-volume techniques (Hibi, Yabushita & Tsutsui; METHOD.md sections 1-3):
+//! particle constants, the micro surface area dS_ij of eq. 7, and the discrete divergence, gradient and
+//! Laplacian of eq. 6, written over a list of neighbour pairs. No I/O and no time stepping here.
+
+use crate::case::{AngleFunction, Dimension, LaplacianForm};
+use std::f64::consts::PI;
+
+/// Constants of one particle size (eq. 8, 9) and the surface-area law (eq. 7).
+#[derive(Debug, Clone, Copy)]
+pub struct Geometry {
+    pub dim: Dimension,
+    /// D, the mean inter-particle distance, m.
+    pub spacing: f64,
+    /// r_e = 3.1 D (eq. 9), m.
+    pub re: f64,
+    /// R: (4/3) pi R^3 = D^3 in 3D (eq. 8), pi R^2 = D^2 in 2D, m.
+    pub radius: f64,
+    /// A: full sphere area 4 pi R^2 (3D) or circumference 2 pi R (2D).
+    pub area: f64,
+    /// V = D^3 (3D) or D^2 (2D).
+    pub volume: f64,
+    /// The reference constant alpha of eq. 7, computed once on the cubic lattice.
+    pub alpha: f64,
+    pub angle: AngleFunction,
+}
+
+impl Geometry {
+    pub fn new(dim: Dimension, spacing: f64, re_over_d: f64, angle: AngleFunction) -> Geometry {
+        let d = spacing;
+        let (radius, area, volume) = match dim {
+            Dimension::Three => {
+                let r = d / (4.0 * PI / 3.0).cbrt();
+                (r, 4.0 * PI * r * r, d * d * d)
+            }
+            Dimension::Two => {
+                let r = d / PI.sqrt();
+                (r, 2.0 * PI * r, d * d)
+            }
+        };
+        Geometry {
+            dim,
+            spacing: d,
+            re: re_over_d * d,
+            radius,
+            area,
+            volume,
+            alpha: reference_alpha(dim, re_over_d, angle),
+            angle,
+        }
+    }
+
+    /// w_ij = (r_e - r) / (r_e - D): 1 at r = D, 0 at r = r_e (eq. 7).
+    #[inline]
+    pub fn weight(&self, r: f64) -> f64 {
+        (self.re - r) / (self.re - self.spacing)
+    }
+
+    /// The half-angle beta_ij of the cone from centre i tangent to sphere j (METHOD.md section 2).
+    #[inline]
+    pub fn beta(&self, r: f64) -> f64 {
+        half_angle(self.angle, self.radius / r)
+    }
+
+    /// dS_ij of eq. 7: 4 alpha R^2 w beta^2 in 3D, 2 alpha R w beta in 2D; 0 at and beyond r_e.
+    #[inline]
+    pub fn surface_area(&self, r: f64) -> f64 {
+        if r >= self.re {
+            return 0.0;
+        }
+        let w = self.weight(r);
+        let b = self.beta(r);
+        match self.dim {
+            Dimension::Three => 4.0 * self.alpha * self.radius * self.radius * w * b * b,
+            Dimension::Two => 2.0 * self.alpha * self.radius * w * b,
+        }
+    }
+
+    /// kappa_ij of the Laplacian (METHOD.md section 3): 1/r (eq. 6) or 2R/r^2 (consistent with D o G).
+    #[inline]
+    pub fn kappa(&self, form: LaplacianForm, r: f64) -> f64 {
+        match form {
+            LaplacianForm::Paper => 1.0 / r,
+            LaplacianForm::Corrected => 2.0 * self.radius / (r * r),
+        }
+    }
+
+    /// The space dimension as a number of components in use (x, z in 2D; x, y, z in 3D).
+    pub fn is_3d(&self) -> bool {
+        self.dim == Dimension::Three
+    }
+}
+
+/// beta for a ratio q = R / r.
+#[inline]
+fn half_angle(angle: AngleFunction, q: f64) -> f64 {
+    match angle {
+        AngleFunction::Arcsin => q.min(1.0).asin(),
+        AngleFunction::Arctan => q.atan(),
+        AngleFunction::Ratio => q,
+    }
+}
+
+/// The lattice offsets (in units of D) of the neighbours of a particle inside a perfect square (2D) or
+/// cubic (3D) lattice, within r_e.
+pub fn reference_offsets(dim: Dimension, re_over_d: f64) -> Vec<[f64; 3]> {
+    let m = re_over_d.ceil() as i64;
+    let mut out = Vec::new();
+    let kr: Vec<i64> = match dim {
+        Dimension::Three => (-m..=m).collect(),
+        Dimension::Two => vec![0],
+    };
+    for i in -m..=m {
+        for &j in &kr {
+            for k in -m..=m {
+                let r2 = (i * i + j * j + k * k) as f64;
+                if r2 > 0.0 && r2.sqrt() < re_over_d {
+                    out.push([i as f64, j as f64, k as f64]);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// alpha of eq. 7 on the reference lattice, D = 1: pi / sum w beta^2 (3D), pi / sum w beta (2D), so that a
+/// fully surrounded particle has coverage S_i = A. A constant, like n0 in MPS: recomputed per particle it
+/// would make S_i = A everywhere and remove the free surface from the equations (METHOD.md section 2).
+pub fn reference_alpha(dim: Dimension, re_over_d: f64, angle: AngleFunction) -> f64 {
+    let radius = match dim {
+        Dimension::Three => 1.0 / (4.0 * PI / 3.0).cbrt(),
+        Dimension::Two => 1.0 / PI.sqrt(),
+    };
+    let sum: f64 = reference_offsets(dim, re_over_d)
+        .iter()
+        .map(|o| {
+            let r = (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt();
+            let w = (re_over_d - r) / (re_over_d - 1.0);
+            let b = half_angle(angle, radius / r);
+            match dim {
+                Dimension::Three => w * b * b,
+                Dimension::Two => w * b,
+            }
+        })
+        .sum();
+    PI / sum
+}
+
+/// One neighbour pair (i, j) with r_ij < r_e, seen from i: precomputed once per step and reused by every
+/// operator (divergence, matrix, gradient, viscosity).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Pair {
+    /// Index of j.
+    pub j: u32,
+    /// r_ij, m.
+    pub r: f64,
+    /// dS_ij of eq. 7.
+    pub ds: f64,
+    /// n_ij = (r_j - r_i) / r_ij.
+    pub n: [f64; 3],
+}
+
+/// Builds the pair of (i, j) if r_ij < r_e.
+#[inline]
+pub fn pair(g: &Geometry, xi: &[f64; 3], xj: &[f64; 3], j: u32) -> Option<Pair> {
+    let d = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
+    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    if r2 >= g.re * g.re || r2 == 0.0 {
+        return None;
+    }
+    let r = r2.sqrt();
+    let inv = 1.0 / r;
+    Some(Pair {
+        j,
+        r,
+        ds: g.surface_area(r),
+        n: [d[0] * inv, d[1] * inv, d[2] * inv],
+    })
+}
+
+#[inline]
+fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Coverage S_i = sum_j dS_ij (METHOD.md section 2).
+#[inline]
+pub fn coverage(pairs: &[Pair]) -> f64 {
+    pairs.iter().map(|p| p.ds).sum()
+}
+
+/// Vector coverage S_vec_i = sum_j n_ij dS_ij.
+pub fn coverage_vector(pairs: &[Pair]) -> [f64; 3] {
+    let mut s = [0.0; 3];
+    for p in pairs {
+        for (k, sk) in s.iter_mut().enumerate() {
+            *sk += p.n[k] * p.ds;
+        }
+    }
+    s
+}
+
+/// Divergence D_i(u) = sum_j (R / r_ij) (u_j - u_i) . n_ij dS_ij: the surface integral of u . n over the
+/// sphere (eq. 6, right-hand side; the u_i terms of the paper cancel against u_i . S_vec_i).
+/// Pairs for which `include(j)` is false are skipped.
+#[inline]
+pub fn divergence(
+    g: &Geometry,
+    pairs: &[Pair],
+    ui: &[f64; 3],
+    u: &[[f64; 3]],
+    include: impl Fn(usize) -> bool,
+) -> f64 {
+    let mut s = 0.0;
+    for p in pairs {
+        let j = p.j as usize;
+        if !include(j) {
+            continue;
+        }
+        let uj = &u[j];
+        let du = [uj[0] - ui[0], uj[1] - ui[1], uj[2] - ui[2]];
+        s += dot(&du, &p.n) * p.ds / p.r;
+    }
+    g.radius * s
+}
+
+/// Gradient G_i(p) = sum_j [p_i + lambda_ij (p_j - p_i)] n_ij dS_ij with lambda = R / r_ij (eq. 6), clamped at
+/// 1 when `clamp_lambda` (METHOD.md section 3). The surface integral of p n; divide by V for the mean.
+#[inline]
+pub fn gradient(
+    g: &Geometry,
+    pairs: &[Pair],
+    pi: f64,
+    p: &[f64],
+    clamp_lambda: bool,
+) -> [f64; 3] {
+    let mut s = [0.0; 3];
+    for q in pairs {
+        let mut lambda = g.radius / q.r;
+        if clamp_lambda && lambda > 1.0 {
+            lambda = 1.0;
+        }
+        let face = pi + lambda * (p[q.j as usize] - pi);
+        let f = face * q.ds;
+        s[0] += f * q.n[0];
+        s[1] += f * q.n[1];
+        s[2] += f * q.n[2];
+    }
+    s
+}
+
+/// The free-surface term of the Laplacian, (1 / R) max(A - S_i, 0): the uncovered part of the sphere is
+/// exposed to p = 0 at distance R (eq. 6, last term). Clamped at 0 so that compressed particles (S_i > A)
+/// keep the matrix definite (METHOD.md section 3).
+#[inline]
+pub fn free_surface_term(g: &Geometry, coverage: f64) -> f64 {
+    (g.area - coverage).max(0.0) / g.radius
+}
+
+/// Laplacian L_i(p) = sum_j kappa_ij (p_j - p_i) dS_ij - p_i free_surface (METHOD.md section 3); used by
+/// tests and diagnostics (the solver assembles the same sums as a matrix).
+pub fn laplacian(
+    g: &Geometry,
+    form: LaplacianForm,
+    pairs: &[Pair],
+    pi: f64,
+    p: &[f64],
+    fluid: bool,
+) -> f64 {
+    let mut s = 0.0;
+    for q in pairs {
+        s += g.kappa(form, q.r) * (p[q.j as usize] - pi) * q.ds;
+    }
+    if fluid {
+        s -= pi * free_surface_term(g, coverage(pairs));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lattice_pairs(g: &Geometry) -> (Vec<[f64; 3]>, Vec<Pair>) {
+        let mut xs = vec![[0.0; 3]];
+        for o in reference_offsets(g.dim, g.re / g.spacing) {
+            xs.push([o[0] * g.spacing, o[1] * g.spacing, o[2] * g.spacing]);
+        }
+        let pairs = (1..xs.len())
+            .filter_map(|j| pair(g, &xs[0], &xs[j], j as u32))
+            .collect();
+        (xs, pairs)
+    }
+
+    #[test]
+    fn alpha_reference_constants() {
+        // METHOD.md section 2: D = 1, r_e = 3.1.
+        let cases = [
+            (Dimension::Three, AngleFunction::Arcsin, 0.4431),
+            (Dimension::Two, AngleFunction::Arcsin, 0.5934),
+            (Dimension::Three, AngleFunction::Arctan, 0.5503),
+            (Dimension::Two, AngleFunction::Arctan, 0.6545),
+            (Dimension::Three, AngleFunction::Ratio, 0.4829),
+            (Dimension::Two, AngleFunction::Ratio, 0.6162),
+        ];
+        for (dim, angle, want) in cases {
+            let a = reference_alpha(dim, 3.1, angle);
+            assert!((a - want).abs() < 5e-5, "{dim:?} {angle:?}: alpha = {a}, want {want}");
+        }
+    }
+
+    #[test]
+    fn neighbour_count_and_full_coverage() {
+        for (dim, count) in [(Dimension::Three, 122), (Dimension::Two, 28)] {
+            let g = Geometry::new(dim, 0.02, 3.1, AngleFunction::Arcsin);
+            let (_, pairs) = lattice_pairs(&g);
+            assert_eq!(pairs.len(), count, "{dim:?}");
+            let s = coverage(&pairs);
+            assert!((s / g.area - 1.0).abs() < 1e-12, "{dim:?}: S/A = {}", s / g.area);
+            let sv = coverage_vector(&pairs);
+            assert!(sv.iter().all(|c| c.abs() < 1e-12 * g.area), "{sv:?}");
+            assert!(free_surface_term(&g, s).abs() < 1e-9 * g.area / g.radius);
+        }
+    }
+
+    #[test]
+    fn operators_exact_for_linear_fields() {
+        for dim in [Dimension::Three, Dimension::Two] {
+            let g = Geometry::new(dim, 0.0381, 3.1, AngleFunction::Arcsin);
+            let (xs, pairs) = lattice_pairs(&g);
+            let third = if dim == Dimension::Three { 1.0 } else { 0.0 };
+            // u = (a x, b y, c z) + u0: div u = a + b + c.
+            let (a, b, c) = (1.5, -0.7 * third, 0.4);
+            let u: Vec<[f64; 3]> = xs
+                .iter()
+                .map(|x| [a * x[0] + 0.3, b * x[1] - 0.2, c * x[2] + 1.0])
+                .collect();
+            let div = divergence(&g, &pairs, &u[0], &u, |_| true) / g.volume;
+            assert!((div - (a + b + c)).abs() < 1e-10, "{dim:?}: div = {div}");
+            // p = p0 + k . x: grad p = k.
+            let k = [2.0, -3.0 * third, 5.0];
+            let p: Vec<f64> = xs.iter().map(|x| 7.0 + dot(&k, x)).collect();
+            let gr = gradient(&g, &pairs, p[0], &p, false);
+            for d in 0..3 {
+                let got = gr[d] / g.volume;
+                assert!((got - k[d]).abs() < 1e-9, "{dim:?} component {d}: {got} vs {}", k[d]);
+            }
+            // Laplacian of a linear field vanishes (full coverage: no free-surface term).
+            let l = laplacian(&g, LaplacianForm::Paper, &pairs, p[0], &p, true);
+            assert!(l.abs() < 1e-9, "{dim:?}: L(linear) = {l}");
+        }
+    }
+
+    #[test]
+    fn laplacian_c_factor() {
+        // METHOD.md section 3: for a quadratic field the paper's kappa = 1/r overestimates the volume
+        // integral of the Laplacian by c = sum r dS / (2 R A): 1.213 (3D), 1.295 (2D).
+        for (dim, c_want) in [(Dimension::Three, 1.213), (Dimension::Two, 1.295)] {
+            let g = Geometry::new(dim, 1.0, 3.1, AngleFunction::Arcsin);
+            let (xs, pairs) = lattice_pairs(&g);
+            let p: Vec<f64> = xs.iter().map(|x| x[0] * x[0]).collect();
+            let exact = 2.0 * g.volume; // volume integral of d2(x^2)/dx2 = 2
+            let paper = laplacian(&g, LaplacianForm::Paper, &pairs, 0.0, &p, true) / exact;
+            let c_formula: f64 =
+                pairs.iter().map(|q| q.r * q.ds).sum::<f64>() / (2.0 * g.radius * g.area);
+            assert!((paper - c_want).abs() < 1e-3, "{dim:?}: c = {paper}");
+            assert!((c_formula - c_want).abs() < 1e-3, "{dim:?}: formula c = {c_formula}");
+            let corrected =
+                laplacian(&g, LaplacianForm::Corrected, &pairs, 0.0, &p, true) / exact;
+            assert!((corrected - 1.0).abs() < 1e-9, "{dim:?}: corrected ratio {corrected}");
+        }
+    }
+
+    #[test]
+    fn surface_area_is_symmetric_and_vanishes_at_re() {
+        let g = Geometry::new(Dimension::Three, 0.019, 3.1, AngleFunction::Arcsin);
+        assert_eq!(g.surface_area(g.re), 0.0);
+        assert!(g.surface_area(g.re * 0.999) > 0.0);
+        let a = [0.1, 0.2, 0.3];
+        let b = [0.13, 0.19, 0.31];
+        let pab = pair(&g, &a, &b, 1).unwrap();
+        let pba = pair(&g, &b, &a, 0).unwrap();
+        assert_eq!(pab.ds, pba.ds);
+        for k in 0..3 {
+            assert!((pab.n[k] + pba.n[k]).abs() < 1e-15);
+        }
+    }
+}

@@ -1,0 +1,224 @@
+//! The scene builder: a case becomes particles on a lattice of spacing D — water blocks, the tank's wall
+//! layers, obstacles and the gate.
+//!
+//! Every extent is snapped to the lattice (a length L becomes round(L / D) D) so that the water fills its
+//! block and the walls meet the fluid at the spacing D; [`Scene::snapped`] records the extents used.
+
+use crate::case::{Case, Dimension};
+use serde::Serialize;
+
+/// What a particle is. Walls, obstacles and the gate are fixed (or prescribed) particles that carry pressure
+/// unknowns when they see fluid (METHOD.md section 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[repr(u8)]
+pub enum Kind {
+    Fluid = 0,
+    Wall = 1,
+    Gate = 2,
+    Obstacle = 3,
+}
+
+impl Kind {
+    pub fn is_fluid(self) -> bool {
+        self == Kind::Fluid
+    }
+    pub fn from_code(c: u8) -> Option<Kind> {
+        match c {
+            0 => Some(Kind::Fluid),
+            1 => Some(Kind::Wall),
+            2 => Some(Kind::Gate),
+            3 => Some(Kind::Obstacle),
+            _ => None,
+        }
+    }
+}
+
+/// Particle state, structure of arrays. Positions are 3-vectors in 2D too (y = 0), so that one code path
+/// serves both dimensions.
+#[derive(Debug, Clone, Default)]
+pub struct Particles {
+    pub pos: Vec<[f64; 3]>,
+    pub vel: Vec<[f64; 3]>,
+    pub pressure: Vec<f64>,
+    pub kind: Vec<Kind>,
+    pub id: Vec<u32>,
+}
+
+impl Particles {
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+    pub fn push(&mut self, x: [f64; 3], kind: Kind) {
+        self.id.push(self.pos.len() as u32);
+        self.pos.push(x);
+        self.vel.push([0.0; 3]);
+        self.pressure.push(0.0);
+        self.kind.push(kind);
+    }
+    /// Number of fluid particles.
+    pub fn fluid_count(&self) -> usize {
+        self.kind.iter().filter(|k| k.is_fluid()).count()
+    }
+    /// Reorders every field by `order` (new index -> old index).
+    pub fn permute(&mut self, order: &[usize]) {
+        fn apply<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
+            let n: Vec<T> = order.iter().map(|&i| v[i]).collect();
+            *v = n;
+        }
+        apply(&mut self.pos, order);
+        apply(&mut self.vel, order);
+        apply(&mut self.pressure, order);
+        apply(&mut self.kind, order);
+        apply(&mut self.id, order);
+    }
+    /// Keeps only the particles for which `keep` is true.
+    pub fn retain(&mut self, keep: &[bool]) {
+        let order: Vec<usize> = (0..self.len()).filter(|&i| keep[i]).collect();
+        self.permute(&order);
+    }
+}
+
+/// The built scene.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    pub dim: Dimension,
+    /// D, m.
+    pub spacing: f64,
+    /// Inner tank extents after snapping to the lattice, m (x, y, z); y = D in 2D.
+    pub snapped: [f64; 3],
+    /// The gate's upstream face after snapping, m, if the case has a gate.
+    pub gate_x: Option<f64>,
+    pub particles: Particles,
+    /// Wall layers behind each face.
+    pub wall_layers: usize,
+    /// Whether the tank has a lid.
+    pub closed: bool,
+}
+
+fn cells(len: f64, d: f64) -> i64 {
+    ((len / d).round() as i64).max(1)
+}
+
+impl Scene {
+    /// Builds the particles of a validated case.
+    pub fn build(case: &Case) -> Scene {
+        let d = case.particles.spacing_m;
+        let three = case.dimension == Dimension::Three;
+        let nx = cells(case.tank.length_m, d);
+        let ny = if three { cells(case.depth(), d) } else { 1 };
+        let nz = cells(case.tank.height_m, d);
+        let layers = case.particles.wall_layers as i64;
+        let snapped = [nx as f64 * d, ny as f64 * d, nz as f64 * d];
+        let centre = |i: i64| (i as f64 + 0.5) * d;
+        let ys: Vec<i64> = if three {
+            (-layers..ny + layers).collect()
+        } else {
+            vec![0]
+        };
+        let y_of = |j: i64| if three { centre(j) } else { 0.0 };
+        // Node index range [lo, hi) covered by a box extent [a, b] snapped to the lattice.
+        let span = |r: [f64; 2]| ((r[0] / d).round() as i64, (r[1] / d).round() as i64);
+
+        let gate_x = case.gate.as_ref().map(|g| (g.x_m / d).round() as i64);
+        let gate_layers = case
+            .gate
+            .as_ref()
+            .map(|g| g.layers.unwrap_or(case.particles.wall_layers) as i64)
+            .unwrap_or(0);
+        let gate_top = case
+            .gate
+            .as_ref()
+            .map(|g| cells(g.height_m.unwrap_or(case.tank.height_m), d))
+            .unwrap_or(0);
+        let in_gate = |i: i64, k: i64| match gate_x {
+            Some(g) => i >= g && i < g + gate_layers && k >= 0 && k < gate_top,
+            None => false,
+        };
+        let boxes = |list: &[crate::case::BoxSpec]| -> Vec<[(i64, i64); 3]> {
+            list.iter()
+                .map(|b| {
+                    let y = if three {
+                        span(b.y_m.unwrap_or([0.0, case.depth()]))
+                    } else {
+                        (0, 1)
+                    };
+                    [span(b.x_m), y, span(b.z_m)]
+                })
+                .collect()
+        };
+        let obstacles = boxes(&case.obstacles);
+        let waters = boxes(&case.water);
+        let inside = |b: &[(i64, i64); 3], i: i64, j: i64, k: i64| {
+            i >= b[0].0 && i < b[0].1 && j >= b[1].0 && j < b[1].1 && k >= b[2].0 && k < b[2].1
+        };
+
+        let mut p = Particles::default();
+        let k_top = if case.tank.closed { nz + layers } else { nz };
+        for i in -layers..nx + layers {
+            for &j in &ys {
+                for k in -layers..k_top {
+                    let x = [centre(i), y_of(j), centre(k)];
+                    let inner = i >= 0 && i < nx && k >= 0 && k < nz && (!three || (j >= 0 && j < ny));
+                    if !inner {
+                        p.push(x, Kind::Wall);
+                    } else if in_gate(i, k) {
+                        p.push(x, Kind::Gate);
+                    } else if obstacles.iter().any(|b| inside(b, i, j, k)) {
+                        p.push(x, Kind::Obstacle);
+                    } else if waters.iter().any(|b| inside(b, i, j, k)) {
+                        p.push(x, Kind::Fluid);
+                    }
+                }
+            }
+        }
+        Scene {
+            dim: case.dimension,
+            spacing: d,
+            snapped,
+            gate_x: gate_x.map(|g| g as f64 * d),
+            particles: p,
+            wall_layers: case.particles.wall_layers,
+            closed: case.tank.closed,
+        }
+    }
+
+    /// The bounding box of every particle, m (lower, upper), widened by `margin` on each side; open tanks
+    /// get head room of one tank height above the walls for splashes.
+    pub fn domain(&self, margin: f64) -> ([f64; 3], [f64; 3]) {
+        let d = self.spacing;
+        let l = self.wall_layers as f64 * d;
+        let lo = [
+            -l - margin,
+            if self.dim == Dimension::Three { -l - margin } else { -margin },
+            -l - margin,
+        ];
+        let top = if self.closed {
+            self.snapped[2] + l
+        } else {
+            2.0 * self.snapped[2]
+        };
+        let hi = [
+            self.snapped[0] + l + margin,
+            if self.dim == Dimension::Three {
+                self.snapped[1] + l + margin
+            } else {
+                margin
+            },
+            top + margin,
+        ];
+        (lo, hi)
+    }
+
+    /// Whether a point is inside the tank's inner box (the space fluid may occupy).
+    pub fn in_tank(&self, x: &[f64; 3]) -> bool {
+        let three = self.dim == Dimension::Three;
+        x[0] >= 0.0
+            && x[0] <= self.snapped[0]
+            && x[2] >= 0.0
+            && (!self.closed || x[2] <= self.snapped[2])
+            && (!three || (x[1] >= 0.0 && x[1] <= self.snapped[1]))
+    }
+}
