@@ -3,4 +3,8 @@
 pub mod analysis;
 pub mod case;
 pub mod method;
+pub mod neighbours;
+pub mod relax;
 pub mod scene;
+pub mod sim;
+pub mod solver;

@@ -1,0 +1,13 @@
+fn main() {
+    let path = std::env::args().nth(1).unwrap();
+    let (case, _) = fvp::case::Case::load(std::path::Path::new(&path)).unwrap();
+    let t = std::time::Instant::now();
+    let out = fvp::relax::relax(&case, |r, _s| {
+        if r.step % 1000 == 0 || r.step < 3 {
+            eprintln!("fit {:.1} step {} t {:.4} it {} res {:.2e} ke {:.3e} vmax {:.4} unk {} aw {} out {}", fvp::relax::hydrostatic_fit(_s, 0.3048).fit_bottom_pa, r.step, r.time, r.pressure.iterations, r.pressure.residual, r.kinetic_energy, r.max_speed, r.unknowns, r.active_walls, r.outside);
+        }
+    }).unwrap();
+    eprintln!("{:?} settled {} {} wall {:.2}s", out.hydrostatic, out.settled, out.stop_reason, t.elapsed().as_secs_f64());
+    eprintln!("first {:?}", out.first_step);
+    eprintln!("{:?}", out.sim.times);
+}

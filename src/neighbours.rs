@@ -1,0 +1,282 @@
+//! Neighbour search: a cell grid of size r_e + skin, particles sorted along a Morton (Z-order) curve of
+//! their cells so that neighbours sit close in memory, and Verlet candidate lists that are reused until a
+//! particle has moved half the skin (then no pair within r_e can have been missed).
+
+use crate::scene::{Kind, Particles};
+use rayon::prelude::*;
+
+/// Verlet candidate lists for the particles that need neighbours: fluid and walls within r_e + skin of fluid.
+#[derive(Debug, Default)]
+pub struct NeighbourLists {
+    /// Particle indices that own a list, ascending.
+    pub rows: Vec<u32>,
+    /// `start[r]..start[r + 1]` indexes `candidates` for row r.
+    pub start: Vec<usize>,
+    /// Candidate neighbour indices (every kind), within r_e + skin at build time.
+    pub candidates: Vec<u32>,
+}
+
+/// The grid and its lists.
+#[derive(Debug)]
+pub struct NeighbourSearch {
+    /// r_e, m.
+    pub re: f64,
+    /// Extra reach of the lists, m.
+    pub skin: f64,
+    lo: [f64; 3],
+    dims: [usize; 3],
+    cell: f64,
+    /// Positions at the last build.
+    reference: Vec<[f64; 3]>,
+    pub lists: NeighbourLists,
+    /// How many times the lists were rebuilt.
+    pub rebuilds: u64,
+}
+
+fn spread_bits(v: u64) -> u64 {
+    // Interleave 21 bits with two zero bits between each (3D Morton code).
+    let mut x = v & 0x1f_ffff;
+    x = (x | x << 32) & 0x1f00000000ffff;
+    x = (x | x << 16) & 0x1f0000ff0000ff;
+    x = (x | x << 8) & 0x100f00f00f00f00f;
+    x = (x | x << 4) & 0x10c30c30c30c30c3;
+    x = (x | x << 2) & 0x1249249249249249;
+    x
+}
+
+/// Morton key of a cell.
+pub fn morton(c: [usize; 3]) -> u64 {
+    spread_bits(c[0] as u64) | spread_bits(c[1] as u64) << 1 | spread_bits(c[2] as u64) << 2
+}
+
+impl NeighbourSearch {
+    /// A grid over the box [lo, hi] for effective radius `re` and Verlet skin `skin`.
+    pub fn new(lo: [f64; 3], hi: [f64; 3], re: f64, skin: f64) -> NeighbourSearch {
+        let cell = re + skin;
+        let dims = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / cell).ceil() as usize).max(1));
+        NeighbourSearch {
+            re,
+            skin,
+            lo,
+            dims,
+            cell,
+            reference: Vec::new(),
+            lists: NeighbourLists::default(),
+            rebuilds: 0,
+        }
+    }
+
+    fn cell_of(&self, x: &[f64; 3]) -> [usize; 3] {
+        [0, 1, 2].map(|k| {
+            let c = ((x[k] - self.lo[k]) / self.cell).floor();
+            (c.max(0.0) as usize).min(self.dims[k] - 1)
+        })
+    }
+
+    fn linear(&self, c: [usize; 3]) -> usize {
+        c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])
+    }
+
+    /// Whether a moving particle has gone further than half the skin since the last build, or the particle
+    /// set changed.
+    pub fn needs_rebuild(&self, p: &Particles) -> bool {
+        if self.reference.len() != p.len() {
+            return true;
+        }
+        let lim2 = (0.5 * self.skin).powi(2);
+        p.pos
+            .par_iter()
+            .zip(self.reference.par_iter())
+            .zip(p.kind.par_iter())
+            .any(|((x, r), k)| {
+                *k != Kind::Wall
+                    && *k != Kind::Obstacle
+                    && (x[0] - r[0]).powi(2) + (x[1] - r[1]).powi(2) + (x[2] - r[2]).powi(2) > lim2
+            })
+    }
+
+    /// Rebuilds if needed; returns whether it did. A rebuild reorders `p` along the Morton curve.
+    pub fn update(&mut self, p: &mut Particles) -> bool {
+        if !self.needs_rebuild(p) {
+            return false;
+        }
+        self.rebuild(p);
+        true
+    }
+
+    /// Sorts the particles by the Morton key of their cell and builds the candidate lists.
+    pub fn rebuild(&mut self, p: &mut Particles) {
+        let keys: Vec<u64> = p.pos.par_iter().map(|x| morton(self.cell_of(x))).collect();
+        let mut order: Vec<usize> = (0..p.len()).collect();
+        order.par_sort_by_key(|&i| (keys[i], p.id[i]));
+        p.permute(&order);
+
+        let ncell = self.dims[0] * self.dims[1] * self.dims[2];
+        let mut cell_start = vec![u32::MAX; ncell];
+        let mut cell_end = vec![0u32; ncell];
+        for (i, x) in p.pos.iter().enumerate() {
+            let c = self.linear(self.cell_of(x));
+            if cell_start[c] == u32::MAX {
+                cell_start[c] = i as u32;
+            }
+            cell_end[c] = i as u32 + 1;
+        }
+        let reach = self.re + self.skin;
+        let reach2 = reach * reach;
+        let visit = |i: usize, f: &mut dyn FnMut(usize)| {
+            let x = &p.pos[i];
+            let c = self.cell_of(x);
+            let lo = c.map(|v| v.saturating_sub(1));
+            let hi = [0, 1, 2].map(|k| (c[k] + 1).min(self.dims[k] - 1));
+            for cz in lo[2]..=hi[2] {
+                for cy in lo[1]..=hi[1] {
+                    for cx in lo[0]..=hi[0] {
+                        let l = self.linear([cx, cy, cz]);
+                        let s = cell_start[l];
+                        if s == u32::MAX {
+                            continue;
+                        }
+                        for j in s as usize..cell_end[l] as usize {
+                            if j == i {
+                                continue;
+                            }
+                            let y = &p.pos[j];
+                            let r2 = (y[0] - x[0]).powi(2) + (y[1] - x[1]).powi(2) + (y[2] - x[2]).powi(2);
+                            if r2 < reach2 {
+                                f(j);
+                            }
+                        }
+                    }
+                }
+            }
+        };
+        // Walls within reach of fluid need lists too: they may become active before the next rebuild.
+        let near: Vec<bool> = {
+            let near = std::sync::Mutex::new(vec![false; p.len()]);
+            (0..p.len())
+                .into_par_iter()
+                .filter(|&i| p.kind[i].is_fluid())
+                .for_each_init(Vec::new, |buf: &mut Vec<usize>, i| {
+                    buf.clear();
+                    visit(i, &mut |j| {
+                        if !p.kind[j].is_fluid() {
+                            buf.push(j)
+                        }
+                    });
+                    if !buf.is_empty() {
+                        let mut n = near.lock().expect("no panics while held");
+                        for &j in buf.iter() {
+                            n[j] = true;
+                        }
+                    }
+                });
+            near.into_inner().expect("no panics while held")
+        };
+        let rows: Vec<u32> = (0..p.len())
+            .filter(|&i| p.kind[i].is_fluid() || near[i])
+            .map(|i| i as u32)
+            .collect();
+        let counts: Vec<usize> = rows
+            .par_iter()
+            .map(|&i| {
+                let mut c = 0;
+                visit(i as usize, &mut |_| c += 1);
+                c
+            })
+            .collect();
+        let mut start = Vec::with_capacity(rows.len() + 1);
+        start.push(0);
+        for c in &counts {
+            start.push(start.last().unwrap() + c);
+        }
+        let mut candidates = vec![0u32; *start.last().unwrap()];
+        split_rows(&mut candidates, &start)
+            .into_par_iter()
+            .zip(rows.par_iter())
+            .for_each(|(out, &i)| {
+                let mut k = 0;
+                visit(i as usize, &mut |j| {
+                    out[k] = j as u32;
+                    k += 1;
+                });
+            });
+        self.lists = NeighbourLists {
+            rows,
+            start,
+            candidates,
+        };
+        self.reference = p.pos.clone();
+        self.rebuilds += 1;
+    }
+}
+
+/// Splits `data` into the consecutive row slices given by CSR offsets `start`.
+pub fn split_rows<'a, T>(mut data: &'a mut [T], start: &[usize]) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(start.len().saturating_sub(1));
+    for w in start.windows(2) {
+        let (head, tail) = data.split_at_mut(w[1] - w[0]);
+        out.push(head);
+        data = tail;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lists_hold_every_pair_within_reach() {
+        // Random-ish fluid cloud next to a wall row; compare with brute force.
+        let mut p = Particles::default();
+        let mut s = 12345u64;
+        let mut rnd = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..400 {
+            p.push([rnd() * 0.5, rnd() * 0.3, 0.05 + rnd() * 0.3], Kind::Fluid);
+        }
+        for i in 0..30 {
+            for j in 0..20 {
+                p.push([i as f64 * 0.02, j as f64 * 0.02, -0.01], Kind::Wall);
+                p.push([i as f64 * 0.02, j as f64 * 0.02, -0.5], Kind::Wall);
+            }
+        }
+        let re = 0.06;
+        let mut ns = NeighbourSearch::new([-0.1, -0.1, -0.6], [0.7, 0.5, 0.5], re, 0.01);
+        ns.rebuild(&mut p);
+        let l = &ns.lists;
+        for (r, &i) in l.rows.iter().enumerate() {
+            let i = i as usize;
+            let mut got: Vec<u32> = l.candidates[l.start[r]..l.start[r + 1]].to_vec();
+            got.sort();
+            let want: Vec<u32> = (0..p.len())
+                .filter(|&j| {
+                    j != i && {
+                        let d: f64 = (0..3).map(|k| (p.pos[j][k] - p.pos[i][k]).powi(2)).sum();
+                        d < (re + 0.01f64).powi(2)
+                    }
+                })
+                .map(|j| j as u32)
+                .collect();
+            assert_eq!(got, want, "row of particle {i}");
+        }
+        // Far walls (z = -0.5) own no list; near walls do.
+        for &i in &l.rows {
+            assert!(p.pos[i as usize][2] > -0.4);
+        }
+        assert!(l.rows.iter().any(|&i| p.kind[i as usize] == Kind::Wall));
+        assert!(!ns.needs_rebuild(&p));
+        p.pos[0][0] += 0.006;
+        assert!(ns.needs_rebuild(&p));
+    }
+
+    #[test]
+    fn morton_interleaves() {
+        assert_eq!(morton([1, 0, 0]), 1);
+        assert_eq!(morton([0, 1, 0]), 2);
+        assert_eq!(morton([0, 0, 1]), 4);
+        assert_eq!(morton([3, 3, 3]), 63);
+    }
+}

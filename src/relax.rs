@@ -1,0 +1,201 @@
+//! The still-water relaxation (section 4.1 of Hibi et al.): water held behind the gate settles from the
+//! lattice to hydrostatic equilibrium; the settled layout becomes the dam break's initial state.
+//!
+//! No measure that changes the settled state is used: the case's own time step, no damping. The run stops
+//! by the case's stop rule ([`crate::case::RelaxSpec`]).
+
+use crate::case::Case;
+use crate::scene::Scene;
+use crate::sim::{Params, SimError, Simulation, StepReport};
+use serde::Serialize;
+
+/// Least-squares fit p = a + b z over the fluid particles (Fig. 11 of the paper).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Hydrostatic {
+    /// rho g h with h the water depth of the block (fluid volume over its footprint), Pa.
+    pub expected_bottom_pa: f64,
+    /// The fit evaluated at the floor (z = 0), Pa.
+    pub fit_bottom_pa: f64,
+    /// |fit - expected| / expected.
+    pub rel_error: f64,
+    /// -(dp/dz) / (rho g).
+    pub slope_rel: f64,
+    /// RMS of the particle pressures about the fit, Pa.
+    pub residual_rms_pa: f64,
+    /// The water depth h used, m.
+    pub depth_m: f64,
+}
+
+/// Fits p against z over fluid particles and compares with rho g h.
+pub fn hydrostatic_fit(sim: &Simulation, depth: f64) -> Hydrostatic {
+    let p = &sim.scene.particles;
+    let (mut n, mut sz, mut sp, mut szz, mut szp) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for i in 0..p.len() {
+        if p.kind[i].is_fluid() {
+            let (z, q) = (p.pos[i][2], p.pressure[i]);
+            n += 1.0;
+            sz += z;
+            sp += q;
+            szz += z * z;
+            szp += z * q;
+        }
+    }
+    let var = n * szz - sz * sz;
+    let b = if var > 0.0 { (n * szp - sz * sp) / var } else { 0.0 };
+    let a = (sp - b * sz) / n.max(1.0);
+    let mut ss = 0.0;
+    for i in 0..p.len() {
+        if p.kind[i].is_fluid() {
+            let e = p.pressure[i] - (a + b * p.pos[i][2]);
+            ss += e * e;
+        }
+    }
+    let rg = sim.params.rho * sim.params.g;
+    let expected = rg * depth;
+    Hydrostatic {
+        expected_bottom_pa: expected,
+        fit_bottom_pa: a,
+        rel_error: (a - expected).abs() / expected,
+        slope_rel: -b / rg,
+        residual_rms_pa: (ss / n.max(1.0)).sqrt(),
+        depth_m: depth,
+    }
+}
+
+/// Water depth h of the case's first water block: fluid volume over the block's footprint.
+pub fn water_depth(case: &Case, scene: &Scene) -> f64 {
+    let d = scene.spacing;
+    let b = &case.water[0];
+    let nx = ((b.x_m[1] / d).round() - (b.x_m[0] / d).round()).max(1.0);
+    let ny = match case.dimension {
+        crate::case::Dimension::Three => {
+            let y = b.y_m.unwrap_or([0.0, case.depth()]);
+            ((y[1] / d).round() - (y[0] / d).round()).max(1.0)
+        }
+        crate::case::Dimension::Two => 1.0,
+    };
+    let (v, area) = match case.dimension {
+        crate::case::Dimension::Three => (d * d * d, nx * ny * d * d),
+        crate::case::Dimension::Two => (d * d, nx * d),
+    };
+    scene.particles.fluid_count() as f64 * v / area
+}
+
+/// One sample of the relaxation's history.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct RelaxSample {
+    pub report_time_s: f64,
+    pub dt_s: f64,
+    pub iterations: usize,
+    pub residual: f64,
+    pub kinetic_energy_j: f64,
+    pub max_speed_mps: f64,
+    /// Fitted bottom pressure, Pa.
+    pub fit_bottom_pa: f64,
+    /// Pressure of the fluid particle nearest the floor at the block's centre (Fig. 10), Pa.
+    pub bottom_particle_pa: f64,
+    pub active_walls: usize,
+}
+
+/// The outcome of a relaxation.
+pub struct RelaxOutcome {
+    pub sim: Simulation,
+    pub history: Vec<RelaxSample>,
+    pub settled: bool,
+    /// Why it stopped, in words.
+    pub stop_reason: String,
+    pub hydrostatic: Hydrostatic,
+    /// Hydrostatic fit after the first step (how far a single projection gets).
+    pub first_step: Option<Hydrostatic>,
+}
+
+/// Runs the relaxation of a case; `on_step` sees every step (progress display).
+pub fn relax(
+    case: &Case,
+    mut on_step: impl FnMut(&StepReport, &Simulation),
+) -> Result<RelaxOutcome, SimError> {
+    let scene = Scene::build(case);
+    let depth = water_depth(case, &scene);
+    let centre = {
+        let b = &case.water[0];
+        let y = b.y_m.unwrap_or([0.0, case.depth()]);
+        [0.5 * (b.x_m[0] + b.x_m[1]), if case.dimension == crate::case::Dimension::Three { 0.5 * (y[0] + y[1]) } else { 0.0 }]
+    };
+    let mut sim = Simulation::new(Params::from_case(case), scene);
+    let spec = &case.relax;
+    let mut history: Vec<RelaxSample> = Vec::new();
+    let mut first_step = None;
+    let kg = (sim.scene.particles.fluid_count() as f64) * sim.params.rho * sim.params.geometry.volume;
+    let (settled, stop_reason) = loop {
+        let rep = sim.step()?;
+        let fit = hydrostatic_fit(&sim, depth);
+        if first_step.is_none() {
+            first_step = Some(fit);
+        }
+        history.push(RelaxSample {
+            report_time_s: rep.time,
+            dt_s: rep.dt,
+            iterations: rep.pressure.iterations,
+            residual: rep.pressure.residual,
+            kinetic_energy_j: rep.kinetic_energy,
+            max_speed_mps: rep.max_speed,
+            fit_bottom_pa: fit.fit_bottom_pa,
+            bottom_particle_pa: bottom_particle_pressure(&sim, centre),
+            active_walls: rep.active_walls,
+        });
+        on_step(&rep, &sim);
+        if sim.time >= spec.min_time_s {
+            let since = sim.time - spec.window_s;
+            let window: Vec<&RelaxSample> = history.iter().filter(|s| s.report_time_s >= since).collect();
+            let ke = window.iter().map(|s| s.kinetic_energy_j).fold(0.0, f64::max) / kg;
+            let (lo, hi) = window
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(a, b), s| (a.min(s.fit_bottom_pa), b.max(s.fit_bottom_pa)));
+            let dp = (hi - lo) / fit.fit_bottom_pa.abs().max(1e-300);
+            if ke <= spec.kinetic_energy_jpkg && dp <= spec.pressure_change_rel {
+                break (
+                    true,
+                    format!(
+                        "settled at t = {:.4} s: kinetic energy {:.2e} J/kg <= {:.2e}, bottom-pressure change {:.2e} <= {:.2e} over the last {} s",
+                        sim.time, ke, spec.kinetic_energy_jpkg, dp, spec.pressure_change_rel, spec.window_s
+                    ),
+                );
+            }
+            if sim.time >= spec.end_time_s - 1e-12 {
+                break (
+                    false,
+                    format!(
+                        "end time {} s reached before settling: kinetic energy {:.2e} J/kg (threshold {:.2e}), bottom-pressure change {:.2e} (threshold {:.2e})",
+                        spec.end_time_s, ke, spec.kinetic_energy_jpkg, dp, spec.pressure_change_rel
+                    ),
+                );
+            }
+        }
+    };
+    let hydrostatic = hydrostatic_fit(&sim, depth);
+    Ok(RelaxOutcome {
+        sim,
+        history,
+        settled,
+        stop_reason,
+        hydrostatic,
+        first_step,
+    })
+}
+
+/// Pressure of the fluid particle nearest the floor below a point (x, y).
+fn bottom_particle_pressure(sim: &Simulation, at: [f64; 2]) -> f64 {
+    let p = &sim.scene.particles;
+    let d = sim.params.geometry.spacing;
+    let mut best = (f64::MAX, 0.0);
+    for i in 0..p.len() {
+        let x = &p.pos[i];
+        if p.kind[i].is_fluid() && x[2] < d {
+            let r2 = (x[0] - at[0]).powi(2) + (x[1] - at[1]).powi(2);
+            if r2 < best.0 {
+                best = (r2, p.pressure[i]);
+            }
+        }
+    }
+    best.1
+}

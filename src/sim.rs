@@ -1,0 +1,599 @@
+//! The time loop: one fractional-step projection per step (METHOD.md section 4) —
+//! neighbours -> pairs (eq. 7) -> predictor with gravity and viscosity (eq. 5) -> pressure Poisson system
+//! (eq. 6) solved by PCG -> pressure-gradient corrector -> advection — with the checks that stop a run
+//! cleanly (non-finite values, a solver that does not converge) and the per-step diagnostics.
+
+use crate::case::{Case, LaplacianForm, MethodOptions, SolverOptions, TimePolicy, TimeSpec, ViscosityScheme};
+use crate::method::{self, Geometry, Pair};
+use crate::neighbours::{split_rows, NeighbourSearch};
+use crate::scene::{Kind, Scene};
+use crate::solver::{self, SolveStats, SymMatrix};
+use rayon::prelude::*;
+use std::time::{Duration, Instant};
+use thiserror::Error;
+
+/// Why a run stopped before its end.
+#[derive(Debug, Error)]
+pub enum SimError {
+    #[error(
+        "non-finite {what} at step {step} (t = {time:.5} s): the run is unstable; reduce the time step \
+         (time.dt_s, or time.courant with the courant policy)"
+    )]
+    NonFinite {
+        what: &'static str,
+        step: u64,
+        time: f64,
+    },
+    #[error(
+        "the {which} solve did not converge at step {step} (t = {time:.5} s): {iterations} iterations, \
+         relative residual {residual:.3e} > solver.tolerance; raise solver.max_iterations or reduce the \
+         time step"
+    )]
+    SolverFailed {
+        which: &'static str,
+        step: u64,
+        time: f64,
+        iterations: usize,
+        residual: f64,
+    },
+    #[error("every fluid particle has left the tank by step {step} (t = {time:.5} s)")]
+    NoFluid { step: u64, time: f64 },
+}
+
+/// Physical and numerical parameters of the loop, taken from a case.
+#[derive(Debug, Clone)]
+pub struct Params {
+    pub geometry: Geometry,
+    pub rho: f64,
+    pub nu: f64,
+    pub g: f64,
+    pub method: MethodOptions,
+    pub solver: SolverOptions,
+    pub time: TimeSpec,
+    /// Verlet skin of the neighbour lists, m.
+    pub skin: f64,
+}
+
+impl Params {
+    pub fn from_case(case: &Case) -> Params {
+        let d = case.particles.spacing_m;
+        Params {
+            geometry: Geometry::new(
+                case.dimension,
+                d,
+                case.particles.effective_radius_over_spacing,
+                case.method.angle,
+            ),
+            rho: case.fluid.density_kgpm3,
+            nu: case.fluid.kinematic_viscosity_m2ps,
+            g: case.fluid.gravity_mps2,
+            method: case.method.clone(),
+            solver: case.solver.clone(),
+            time: case.time.clone(),
+            skin: 0.3 * d,
+        }
+    }
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepReport {
+    pub step: u64,
+    /// Time at the end of the step, s.
+    pub time: f64,
+    pub dt: f64,
+    pub pressure: SolveStats,
+    /// Viscosity solve (implicit scheme only).
+    pub viscosity_iterations: usize,
+    /// Kinetic energy of the fluid, J.
+    pub kinetic_energy: f64,
+    pub max_speed: f64,
+    /// Unknowns of the pressure system: fluid plus active wall particles.
+    pub unknowns: usize,
+    pub active_walls: usize,
+    pub fluid: usize,
+    /// Fluid particles currently outside the tank's inner box (crossed a wall).
+    pub outside: usize,
+    pub rebuilt: bool,
+}
+
+/// Wall-clock time spent in each phase of the step.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PhaseTimes {
+    pub neighbours: Duration,
+    pub pairs: Duration,
+    pub assembly: Duration,
+    pub solve: Duration,
+    pub update: Duration,
+}
+
+impl PhaseTimes {
+    pub fn total(&self) -> Duration {
+        self.neighbours + self.pairs + self.assembly + self.solve + self.update
+    }
+}
+
+/// A running simulation: the scene, its particles and the loop's workspace.
+pub struct Simulation {
+    pub params: Params,
+    pub scene: Scene,
+    pub time: f64,
+    pub steps: u64,
+    /// Fluid particles removed because they left the domain.
+    pub escaped: usize,
+    /// Sum of particle-steps over the unknowns (fluid + active walls).
+    pub unknown_steps: u64,
+    pub fluid_steps: u64,
+    pub times: PhaseTimes,
+    search: NeighbourSearch,
+    /// Pairs stored at the candidate slots of the neighbour lists; `npairs[row]` are valid.
+    pairs: Vec<Pair>,
+    npairs: Vec<u32>,
+    /// Particle index -> list row (u32::MAX if none).
+    row_of: Vec<u32>,
+    /// Particle index -> pressure unknown (u32::MAX if none).
+    unknown_of: Vec<u32>,
+    /// Velocity of the gate particles (prescribed), m/s.
+    pub gate_velocity: [f64; 3],
+}
+
+const NONE: u32 = u32::MAX;
+
+impl Simulation {
+    pub fn new(params: Params, scene: Scene) -> Simulation {
+        let (lo, hi) = scene.domain(params.geometry.re);
+        let search = NeighbourSearch::new(lo, hi, params.geometry.re, params.skin);
+        Simulation {
+            params,
+            scene,
+            time: 0.0,
+            steps: 0,
+            escaped: 0,
+            unknown_steps: 0,
+            fluid_steps: 0,
+            times: PhaseTimes::default(),
+            search,
+            pairs: Vec::new(),
+            npairs: Vec::new(),
+            row_of: Vec::new(),
+            unknown_of: Vec::new(),
+            gate_velocity: [0.0; 3],
+        }
+    }
+
+    /// Neighbour-list rebuilds so far.
+    pub fn rebuilds(&self) -> u64 {
+        self.search.rebuilds
+    }
+
+    /// The step the time policy asks for now.
+    pub fn next_dt(&self) -> f64 {
+        let t = &self.params.time;
+        match t.policy {
+            TimePolicy::Fixed => t.dt_s,
+            TimePolicy::Courant => {
+                let vmax = self
+                    .scene
+                    .particles
+                    .vel
+                    .par_iter()
+                    .zip(self.scene.particles.kind.par_iter())
+                    .filter(|(_, k)| k.is_fluid())
+                    .map(|(v, _)| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
+                    .reduce(|| 0.0, f64::max);
+                let d = self.params.geometry.spacing;
+                let dt = if vmax > 0.0 { t.courant * d / vmax } else { t.dt_max_s };
+                dt.clamp(t.dt_min_s, t.dt_max_s)
+            }
+        }
+    }
+
+    /// Removes fluid particles that have left the domain (splashes), counting them.
+    fn remove_escaped(&mut self) {
+        let (lo, hi) = self.scene.domain(0.0);
+        let p = &self.scene.particles;
+        let keep: Vec<bool> = (0..p.len())
+            .map(|i| {
+                !p.kind[i].is_fluid() || {
+                    let x = &p.pos[i];
+                    (0..3).all(|k| x[k] >= lo[k] && x[k] <= hi[k])
+                }
+            })
+            .collect();
+        let gone = keep.iter().filter(|k| !**k).count();
+        if gone > 0 {
+            self.escaped += gone;
+            self.scene.particles.retain(&keep);
+        }
+    }
+
+    /// Pairs within r_e for every list row, in parallel, into the padded slots of the candidate lists.
+    fn compute_pairs(&mut self) {
+        let g = self.params.geometry;
+        let lists = &self.search.lists;
+        let pos = &self.scene.particles.pos;
+        self.pairs.resize(lists.candidates.len(), Pair::default());
+        self.npairs.resize(lists.rows.len(), 0);
+        split_rows(&mut self.pairs, &lists.start)
+            .into_par_iter()
+            .zip(self.npairs.par_iter_mut())
+            .enumerate()
+            .for_each(|(r, (out, count))| {
+                let i = lists.rows[r] as usize;
+                let xi = &pos[i];
+                let mut k = 0;
+                for &j in &lists.candidates[lists.start[r]..lists.start[r + 1]] {
+                    if let Some(p) = method::pair(&g, xi, &pos[j as usize], j) {
+                        out[k] = p;
+                        k += 1;
+                    }
+                }
+                *count = k as u32;
+            });
+    }
+
+    fn row_pairs(&self, r: usize) -> &[Pair] {
+        let s = self.search.lists.start[r];
+        &self.pairs[s..s + self.npairs[r] as usize]
+    }
+
+    /// Advances one step. On error the state is that of the start of the failed step's update (no
+    /// non-finite value is written back into the particles).
+    pub fn step(&mut self) -> Result<StepReport, SimError> {
+        let dt = self.next_dt();
+        let t0 = Instant::now();
+        self.remove_escaped();
+        if self.scene.particles.fluid_count() == 0 {
+            return Err(SimError::NoFluid {
+                step: self.steps,
+                time: self.time,
+            });
+        }
+        let rebuilt = self.search.update(&mut self.scene.particles);
+        let n = self.scene.particles.len();
+        if rebuilt || self.row_of.len() != n {
+            self.row_of = vec![NONE; n];
+            for (r, &i) in self.search.lists.rows.iter().enumerate() {
+                self.row_of[i as usize] = r as u32;
+            }
+        }
+        let t1 = Instant::now();
+        self.compute_pairs();
+        let t2 = Instant::now();
+
+        let g = self.params.geometry;
+        let rho = self.params.rho;
+        let rows = &self.search.lists.rows;
+        let kind = &self.scene.particles.kind;
+        // Active walls: a wall row with a fluid pair (METHOD.md section 5). Unknowns in particle order.
+        let is_unknown: Vec<bool> = (0..rows.len())
+            .into_par_iter()
+            .map(|r| {
+                let i = rows[r] as usize;
+                kind[i].is_fluid() || self.row_pairs(r).iter().any(|q| kind[q.j as usize].is_fluid())
+            })
+            .collect();
+        let unknown_rows: Vec<u32> = (0..rows.len() as u32).filter(|&r| is_unknown[r as usize]).collect();
+        self.unknown_of.clear();
+        self.unknown_of.resize(n, NONE);
+        for (u, &r) in unknown_rows.iter().enumerate() {
+            self.unknown_of[rows[r as usize] as usize] = u as u32;
+        }
+        let nu_count = unknown_rows.len();
+        let fluid_count = self.scene.particles.fluid_count();
+
+        // 1. Predictor: v* = v^n + dt K (+ viscosity), walls at their prescribed velocity.
+        let mut vstar = self.scene.particles.vel.clone();
+        for (v, k) in vstar.iter_mut().zip(kind.iter()) {
+            match k {
+                Kind::Fluid => v[2] -= dt * self.params.g,
+                Kind::Gate => *v = self.gate_velocity,
+                _ => *v = [0.0; 3],
+            }
+        }
+        let mut viscosity_iterations = 0;
+        let scheme = if self.params.nu == 0.0 {
+            ViscosityScheme::Off
+        } else {
+            self.params.method.viscosity
+        };
+        match scheme {
+            ViscosityScheme::Off => {}
+            ViscosityScheme::Explicit => self.explicit_viscosity(dt, &mut vstar),
+            ViscosityScheme::Implicit => viscosity_iterations = self.implicit_viscosity(dt, &mut vstar)?,
+        }
+
+        // 2. Pressure: -L(p) = -(rho/dt) D(v*) for fluid and active walls (eq. 6, METHOD.md section 4).
+        let form = self.params.method.laplacian;
+        let gamma = self.params.method.density_correction;
+        let unknown_of = &self.unknown_of;
+        let mut a = SymMatrix {
+            diag: vec![0.0; nu_count],
+            start: vec![0; nu_count + 1],
+            ..Default::default()
+        };
+        for (u, &r) in unknown_rows.iter().enumerate() {
+            let c = self
+                .row_pairs(r as usize)
+                .iter()
+                .filter(|q| unknown_of[q.j as usize] != NONE)
+                .count();
+            a.start[u + 1] = a.start[u] + c;
+        }
+        a.col = vec![0; a.start[nu_count]];
+        a.val = vec![0.0; a.start[nu_count]];
+        let mut rhs = vec![0.0; nu_count];
+        {
+            let cols = split_rows(&mut a.col, &a.start);
+            let vals = split_rows(&mut a.val, &a.start);
+            cols.into_par_iter()
+                .zip(vals.into_par_iter())
+                .zip(a.diag.par_iter_mut().zip(rhs.par_iter_mut()))
+                .zip(unknown_rows.par_iter())
+                .for_each(|(((cs, vs), (d, b)), &r)| {
+                    let i = rows[r as usize] as usize;
+                    let pairs = self.row_pairs(r as usize);
+                    let fluid = kind[i].is_fluid();
+                    let mut diag = 0.0;
+                    let mut k = 0;
+                    for q in pairs {
+                        let ju = unknown_of[q.j as usize];
+                        if ju == NONE {
+                            continue; // inactive wall: no flux (Neumann), METHOD.md section 7
+                        }
+                        let w = g.kappa(form, q.r) * q.ds;
+                        cs[k] = ju;
+                        vs[k] = -w;
+                        diag += w;
+                        k += 1;
+                    }
+                    let mut source;
+                    if fluid {
+                        let s = method::coverage(pairs);
+                        diag += method::free_surface_term(&g, s);
+                        source = rho / dt * method::divergence(&g, pairs, &vstar[i], &vstar, |_| true);
+                        if gamma > 0.0 {
+                            // Density term: compressed particles (S_i > A) get a larger pressure.
+                            source -= gamma * rho / (dt * dt) * g.volume * (s / g.area - 1.0).max(0.0);
+                        }
+                    } else {
+                        // Wall rows see only the fluid's motion: rigid wall-wall motion carries no volume change.
+                        source = rho / dt
+                            * method::divergence(&g, pairs, &vstar[i], &vstar, |j| kind[j].is_fluid());
+                    }
+                    *d = diag;
+                    *b = -source;
+                });
+        }
+        let t3 = Instant::now();
+        let mut x: Vec<f64> = unknown_rows
+            .iter()
+            .map(|&r| self.scene.particles.pressure[rows[r as usize] as usize])
+            .collect();
+        let stats = solver::pcg(&a, &rhs, &mut x, self.params.solver.tolerance, self.params.solver.max_iterations);
+        let t4 = Instant::now();
+        if !stats.converged {
+            return Err(SimError::SolverFailed {
+                which: "pressure",
+                step: self.steps,
+                time: self.time,
+                iterations: stats.iterations,
+                residual: stats.residual,
+            });
+        }
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(SimError::NonFinite {
+                what: "pressure",
+                step: self.steps,
+                time: self.time,
+            });
+        }
+        let clip = self.params.method.clip_negative_pressure;
+        let mut pressure = vec![0.0; n];
+        for (u, &r) in unknown_rows.iter().enumerate() {
+            pressure[rows[r as usize] as usize] = if clip { x[u].max(0.0) } else { x[u] };
+        }
+
+        // 3. Corrector: v^{n+1} = v* - dt / (rho V) G(p) for fluid.
+        let clamp = self.params.method.clamp_lambda;
+        let fac = dt / (rho * g.volume);
+        let row_of = &self.row_of;
+        let mut vel = vstar;
+        vel.par_iter_mut().enumerate().for_each(|(i, v)| {
+            if kind[i].is_fluid() {
+                let gr = method::gradient(&g, self.row_pairs(row_of[i] as usize), pressure[i], &pressure, clamp);
+                for k in 0..3 {
+                    v[k] -= fac * gr[k];
+                }
+            }
+        });
+        if self.params.method.collision {
+            self.collide(&mut vel);
+        }
+        if vel.iter().any(|v| !(v[0].is_finite() && v[1].is_finite() && v[2].is_finite())) {
+            return Err(SimError::NonFinite {
+                what: "velocity",
+                step: self.steps,
+                time: self.time,
+            });
+        }
+
+        // 4. Advection (fluid) and the prescribed motion of the gate.
+        let p = &mut self.scene.particles;
+        for i in 0..n {
+            match p.kind[i] {
+                Kind::Fluid | Kind::Gate => {
+                    for k in 0..3 {
+                        p.pos[i][k] += dt * vel[i][k];
+                    }
+                }
+                _ => {}
+            }
+        }
+        p.vel = vel;
+        p.pressure = pressure;
+        let p = &self.scene.particles;
+        self.time += dt;
+        self.steps += 1;
+        self.unknown_steps += nu_count as u64;
+        self.fluid_steps += fluid_count as u64;
+
+        let m = rho * g.volume;
+        let scene = &self.scene;
+        let (ke, vmax, outside) = (0..n)
+            .into_par_iter()
+            .filter(|&i| p.kind[i].is_fluid())
+            .map(|i| {
+                let v = &p.vel[i];
+                let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                (0.5 * m * v2, v2.sqrt(), usize::from(!scene.in_tank(&p.pos[i])))
+            })
+            .reduce(|| (0.0, 0.0, 0), |a, b| (a.0 + b.0, a.1.max(b.1), a.2 + b.2));
+        let t5 = Instant::now();
+        self.times.neighbours += t1 - t0;
+        self.times.pairs += t2 - t1;
+        self.times.assembly += t3 - t2;
+        self.times.solve += t4 - t3;
+        self.times.update += t5 - t4;
+        Ok(StepReport {
+            step: self.steps,
+            time: self.time,
+            dt,
+            pressure: stats,
+            viscosity_iterations,
+            kinetic_energy: ke,
+            max_speed: vmax,
+            unknowns: nu_count,
+            active_walls: nu_count - fluid_count,
+            fluid: fluid_count,
+            outside,
+            rebuilt,
+        })
+    }
+
+    /// Explicit viscous term of eq. 5: v* += dt nu / V sum_j (v_j - v_i) / r_ij dS_ij (walls: no slip).
+    fn explicit_viscosity(&self, dt: f64, vstar: &mut [[f64; 3]]) {
+        let g = self.params.geometry;
+        let c = dt * self.params.nu / g.volume;
+        let v = &self.scene.particles.vel;
+        let kind = &self.scene.particles.kind;
+        let row_of = &self.row_of;
+        let gate = self.gate_velocity;
+        let wall_v = |j: usize| match kind[j] {
+            Kind::Fluid => v[j],
+            Kind::Gate => gate,
+            _ => [0.0; 3],
+        };
+        vstar.par_iter_mut().enumerate().for_each(|(i, vs)| {
+            if !kind[i].is_fluid() {
+                return;
+            }
+            let mut s = [0.0; 3];
+            for q in self.row_pairs(row_of[i] as usize) {
+                let vj = wall_v(q.j as usize);
+                let w = q.ds / q.r;
+                for k in 0..3 {
+                    s[k] += w * (vj[k] - v[i][k]);
+                }
+            }
+            for k in 0..3 {
+                vs[k] += c * s[k];
+            }
+        });
+    }
+
+    /// Implicit viscous term (eq. 5): (I + c K) v* = v^n + dt K_g + c (wall terms), c = dt nu / V,
+    /// solved per component by CG on the fluid particles.
+    fn implicit_viscosity(&self, dt: f64, vstar: &mut [[f64; 3]]) -> Result<usize, SimError> {
+        let g = self.params.geometry;
+        let c = dt * self.params.nu / g.volume;
+        let kind = &self.scene.particles.kind;
+        let fluid: Vec<usize> = (0..kind.len()).filter(|&i| kind[i].is_fluid()).collect();
+        let mut fidx = vec![NONE; kind.len()];
+        for (k, &i) in fluid.iter().enumerate() {
+            fidx[i] = k as u32;
+        }
+        let mut a = SymMatrix {
+            diag: vec![1.0; fluid.len()],
+            start: vec![0],
+            ..Default::default()
+        };
+        let mut wall_term = vec![[0.0; 3]; fluid.len()];
+        for (k, &i) in fluid.iter().enumerate() {
+            for q in self.row_pairs(self.row_of[i] as usize) {
+                let w = c * q.ds / q.r;
+                a.diag[k] += w;
+                let j = q.j as usize;
+                if fidx[j] != NONE {
+                    a.col.push(fidx[j]);
+                    a.val.push(-w);
+                } else {
+                    let vj = if kind[j] == Kind::Gate { self.gate_velocity } else { [0.0; 3] };
+                    for d in 0..3 {
+                        wall_term[k][d] += w * vj[d];
+                    }
+                }
+            }
+            a.start.push(a.col.len());
+        }
+        let mut iters = 0;
+        for d in 0..3 {
+            let b: Vec<f64> = fluid.iter().enumerate().map(|(k, &i)| vstar[i][d] + wall_term[k][d]).collect();
+            let mut x: Vec<f64> = fluid.iter().map(|&i| self.scene.particles.vel[i][d]).collect();
+            let st = solver::pcg(&a, &b, &mut x, self.params.solver.tolerance, self.params.solver.max_iterations);
+            if !st.converged {
+                return Err(SimError::SolverFailed {
+                    which: "viscosity",
+                    step: self.steps,
+                    time: self.time,
+                    iterations: st.iterations,
+                    residual: st.residual,
+                });
+            }
+            iters += st.iterations;
+            for (k, &i) in fluid.iter().enumerate() {
+                vstar[i][d] = x[k];
+            }
+        }
+        Ok(iters)
+    }
+
+    /// Collision step (the MPS remedy, METHOD.md section 6): approaching pairs closer than
+    /// collision_distance D exchange normal momentum with restitution e; walls have infinite mass.
+    fn collide(&self, vel: &mut [[f64; 3]]) {
+        let lim = self.params.method.collision_distance_over_spacing * self.params.geometry.spacing;
+        let e = self.params.method.collision_restitution;
+        let kind = &self.scene.particles.kind;
+        let row_of = &self.row_of;
+        let old = vel.to_vec();
+        vel.par_iter_mut().enumerate().for_each(|(i, v)| {
+            if !kind[i].is_fluid() {
+                return;
+            }
+            for q in self.row_pairs(row_of[i] as usize) {
+                if q.r >= lim {
+                    continue;
+                }
+                let j = q.j as usize;
+                let vj = if kind[j].is_fluid() { old[j] } else { [0.0; 3] };
+                let vn: f64 = (0..3).map(|k| (vj[k] - old[i][k]) * q.n[k]).sum();
+                if vn < 0.0 {
+                    let share = if kind[j].is_fluid() { 0.5 } else { 1.0 };
+                    for k in 0..3 {
+                        v[k] += (1.0 + e) * share * vn * q.n[k];
+                    }
+                }
+            }
+        });
+    }
+
+    /// Unknown index of each particle after the last step (u32::MAX where the particle was not in the solve).
+    pub fn unknown_map(&self) -> &[u32] {
+        &self.unknown_of
+    }
+
+    /// The Laplacian form in use (for reports).
+    pub fn laplacian_form(&self) -> LaplacianForm {
+        self.params.method.laplacian
+    }
+}
