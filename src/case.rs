@@ -359,6 +359,10 @@ pub struct RelaxSpec {
     /// Threshold of |max - min| / mean of the fitted bottom pressure over the window.
     #[serde(default = "default_relax_dp")]
     pub pressure_change_rel: f64,
+    /// Velocity damping rate c, 1/s: after each step fluid velocities are scaled by max(0, 1 - c dt).
+    /// Speeds the settling; the settled state (v = 0, hydrostatic p) is the same. 0 = off.
+    #[serde(default)]
+    pub damping_per_s: f64,
 }
 fn default_relax_min() -> f64 {
     0.2
@@ -383,6 +387,7 @@ impl Default for RelaxSpec {
             window_s: default_relax_window(),
             kinetic_energy_jpkg: default_relax_ke(),
             pressure_change_rel: default_relax_dp(),
+            damping_per_s: 0.0,
         }
     }
 }
@@ -583,6 +588,7 @@ impl Case {
         positive("relax.window_s", self.relax.window_s)?;
         positive("relax.kinetic_energy_jpkg", self.relax.kinetic_energy_jpkg)?;
         positive("relax.pressure_change_rel", self.relax.pressure_change_rel)?;
+        in_range("relax.damping_per_s", self.relax.damping_per_s, 0.0, 1.0e4)?;
         Ok(())
     }
 }

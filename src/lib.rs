@@ -1,6 +1,7 @@
 //! fvp: the particle method with finite-volume techniques of Hibi, Yabushita & Tsutsui for incompressible
 //! free-surface flow, and the measurement statistics used to validate it.
 pub mod analysis;
+pub mod archive;
 pub mod case;
 pub mod method;
 pub mod neighbours;

@@ -128,6 +128,15 @@ pub fn relax(
     let kg = (sim.scene.particles.fluid_count() as f64) * sim.params.rho * sim.params.geometry.volume;
     let (settled, stop_reason) = loop {
         let rep = sim.step()?;
+        if spec.damping_per_s > 0.0 {
+            let f = (1.0 - spec.damping_per_s * rep.dt).max(0.0);
+            let p = &mut sim.scene.particles;
+            for (v, k) in p.vel.iter_mut().zip(p.kind.iter()) {
+                if k.is_fluid() {
+                    v.iter_mut().for_each(|c| *c *= f);
+                }
+            }
+        }
         let fit = hydrostatic_fit(&sim, depth);
         if first_step.is_none() {
             first_step = Some(fit);
@@ -198,4 +207,121 @@ fn bottom_particle_pressure(sim: &Simulation, at: [f64; 2]) -> f64 {
         }
     }
     best.1
+}
+
+/// Counts of the scene's particles.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ParticleCounts {
+    pub fluid: usize,
+    pub wall: usize,
+}
+
+/// Solver figures of a run.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct SolverSummary {
+    pub mean_iterations: f64,
+    pub max_iterations: usize,
+    pub max_residual: f64,
+}
+
+/// Share of the wall time of the steps spent in each phase.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct TimeSplit {
+    pub neighbours: f64,
+    pub pairs: f64,
+    pub assembly: f64,
+    pub solve: f64,
+    pub update: f64,
+}
+
+impl TimeSplit {
+    pub fn of(t: &crate::sim::PhaseTimes) -> TimeSplit {
+        let total = t.total().as_secs_f64().max(1e-300);
+        TimeSplit {
+            neighbours: t.neighbours.as_secs_f64() / total,
+            pairs: t.pairs.as_secs_f64() / total,
+            assembly: t.assembly.as_secs_f64() / total,
+            solve: t.solve.as_secs_f64() / total,
+            update: t.update.as_secs_f64() / total,
+        }
+    }
+}
+
+/// relax.json (DESIGN.md, "Stage summaries").
+#[derive(Debug, Clone, Serialize)]
+pub struct RelaxSummary {
+    pub case: String,
+    pub dimension: u8,
+    pub spacing_m: f64,
+    /// Tank inner extents after snapping to the lattice (x, y, z), m.
+    pub tank_snapped_m: [f64; 3],
+    pub particles: ParticleCounts,
+    pub steps: u64,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    /// (fluid + active wall particles) x steps / wall time.
+    pub particle_steps_per_s: f64,
+    pub fluid_particle_steps_per_s: f64,
+    pub settled: bool,
+    pub stop_reason: String,
+    /// What the relaxation did beyond the plain method.
+    pub measures: String,
+    pub hydrostatic: Hydrostatic,
+    pub first_step_hydrostatic: Option<Hydrostatic>,
+    pub max_speed_mps: f64,
+    pub escaped: usize,
+    pub solver: SolverSummary,
+    pub mean_active_walls: f64,
+    pub time_split: TimeSplit,
+    pub neighbour_rebuilds: u64,
+    pub threads: usize,
+}
+
+impl RelaxOutcome {
+    /// The stage summary, given the wall time of the whole stage.
+    pub fn summary(&self, case: &Case, wall_time_s: f64) -> RelaxSummary {
+        let sim = &self.sim;
+        let p = &sim.scene.particles;
+        let fluid = p.fluid_count();
+        let steps = sim.steps;
+        let its: Vec<usize> = self.history.iter().map(|s| s.iterations).collect();
+        let outside = (0..p.len())
+            .filter(|&i| p.kind[i].is_fluid() && !sim.scene.in_tank(&p.pos[i]))
+            .count();
+        RelaxSummary {
+            case: case.name.clone(),
+            dimension: case.dimension.into(),
+            spacing_m: sim.params.geometry.spacing,
+            tank_snapped_m: sim.scene.snapped,
+            particles: ParticleCounts {
+                fluid,
+                wall: p.len() - fluid,
+            },
+            steps,
+            sim_time_s: sim.time,
+            wall_time_s,
+            particle_steps_per_s: sim.unknown_steps as f64 / wall_time_s,
+            fluid_particle_steps_per_s: sim.fluid_steps as f64 / wall_time_s,
+            settled: self.settled,
+            stop_reason: self.stop_reason.clone(),
+            measures: format!(
+                "none: the case's own time step ({:?} policy, dt = {} s), no damping, no shifting",
+                case.time.policy, case.time.dt_s
+            ),
+            hydrostatic: self.hydrostatic,
+            first_step_hydrostatic: self.first_step,
+            max_speed_mps: self.history.last().map(|s| s.max_speed_mps).unwrap_or(0.0),
+            escaped: sim.escaped + outside,
+            solver: SolverSummary {
+                mean_iterations: its.iter().sum::<usize>() as f64 / its.len().max(1) as f64,
+                max_iterations: its.iter().copied().max().unwrap_or(0),
+                max_residual: self.history.iter().map(|s| s.residual).fold(0.0, f64::max),
+            },
+            mean_active_walls: self.history.iter().map(|s| s.active_walls as f64).sum::<f64>()
+                / self.history.len().max(1) as f64,
+            time_split: TimeSplit::of(&sim.times),
+            neighbour_rebuilds: sim.rebuilds(),
+            threads: rayon::current_num_threads(),
+        }
+    }
 }

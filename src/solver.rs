@@ -14,7 +14,7 @@ pub struct SymMatrix {
     pub val: Vec<f64>,
 }
 
-const CHUNK: usize = 2048;
+const CHUNK: usize = 1024;
 
 impl SymMatrix {
     pub fn n(&self) -> usize {
@@ -34,6 +34,29 @@ impl SymMatrix {
                 *yi = s;
             }
         });
+    }
+
+    /// y = A x, returning x . y (fixed-order reduction).
+    pub fn mul_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
+        let parts: Vec<f64> = y
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, ys)| {
+                let base = c * CHUNK;
+                let mut acc = 0.0;
+                for (k, yi) in ys.iter_mut().enumerate() {
+                    let i = base + k;
+                    let mut s = self.diag[i] * x[i];
+                    for e in self.start[i]..self.start[i + 1] {
+                        s += self.val[e] * x[self.col[e] as usize];
+                    }
+                    *yi = s;
+                    acc += s * x[i];
+                }
+                acc
+            })
+            .collect();
+        parts.iter().sum()
     }
 
     /// The largest |A_ij - A_ji| over stored entries, relative to the largest |A_ij| (0 for exact symmetry).
@@ -116,22 +139,35 @@ pub fn pcg(a: &SymMatrix, b: &[f64], x: &mut [f64], tol: f64, max_iter: usize) -
     let target = tol * bnorm;
     let mut it = 0;
     while rnorm > target && it < max_iter {
-        a.mul(&p, &mut q);
-        let pq = dot(&p, &q);
+        // q = A p and p . q in one pass.
+        let pq: f64 = a.mul_dot(&p, &mut q);
         if pq <= 0.0 || !pq.is_finite() {
             break; // not positive definite along p: give up and report
         }
         let alpha = rz / pq;
-        x.par_iter_mut().zip(p.par_iter()).for_each(|(xi, pi)| *xi += alpha * pi);
-        r.par_iter_mut().zip(q.par_iter()).for_each(|(ri, qi)| *ri -= alpha * qi);
-        z.par_iter_mut()
-            .zip(r.par_iter().zip(inv_d.par_iter()))
-            .for_each(|(zi, (ri, di))| *zi = ri * di);
-        let rz_new = dot(&r, &z);
+        // x += alpha p; r -= alpha q; z = M^-1 r; and the new r . z, r . r, in one pass.
+        let parts: Vec<(f64, f64)> = x
+            .par_chunks_mut(CHUNK)
+            .zip(r.par_chunks_mut(CHUNK))
+            .zip(z.par_chunks_mut(CHUNK))
+            .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)).zip(inv_d.par_chunks(CHUNK)))
+            .map(|(((xs, rs), zs), ((ps, qs), ds))| {
+                let (mut rz, mut rr) = (0.0, 0.0);
+                for k in 0..xs.len() {
+                    xs[k] += alpha * ps[k];
+                    rs[k] -= alpha * qs[k];
+                    zs[k] = rs[k] * ds[k];
+                    rz += rs[k] * zs[k];
+                    rr += rs[k] * rs[k];
+                }
+                (rz, rr)
+            })
+            .collect();
+        let rz_new: f64 = parts.iter().map(|v| v.0).sum();
+        rnorm = parts.iter().map(|v| v.1).sum::<f64>().sqrt();
         let beta = rz_new / rz;
         rz = rz_new;
         p.par_iter_mut().zip(z.par_iter()).for_each(|(pi, zi)| *pi = zi + beta * *pi);
-        rnorm = dot(&r, &r).sqrt();
         it += 1;
     }
     SolveStats {

@@ -1,0 +1,382 @@
+//! The HDF5 archive (DESIGN.md, "Run archive"): one self-describing, H5Part-compatible file per stage.
+//!
+//! Layout: root attributes (format, versions, dimension, units), `/Step#N` groups of the moving particles
+//! (x, y, z, velocity_0..2, pressure, id, kind; attributes TimeValue, step, dt), `/static` for the walls
+//! written once, `/case` (the case text and its hash), `/provenance`, and `/series` of per-step diagnostics.
+//! A step group is written whole and flushed before the next, so an interrupted run keeps every complete
+//! step.
+
+use crate::scene::{Kind, Particles};
+use hdf5::types::VarLenUnicode;
+use sha2::{Digest, Sha256};
+use std::path::Path;
+use thiserror::Error;
+
+pub const FORMAT_VERSION: i64 = 1;
+
+#[derive(Debug, Error)]
+pub enum ArchiveError {
+    #[error("HDF5 file {path}: {source}")]
+    Hdf5 { path: String, source: hdf5::Error },
+    #[error("HDF5 file {path}: {message}")]
+    Format { path: String, message: String },
+}
+
+/// Provenance of a file: who made it, from what.
+#[derive(Debug, Clone, Default)]
+pub struct Provenance {
+    pub command_line: String,
+    pub threads: usize,
+    /// Parent file (e.g. the relax file a run starts from) and its SHA-256.
+    pub parent: Option<(String, String)>,
+}
+
+impl Provenance {
+    /// The provenance of this process.
+    pub fn here(parent: Option<(String, String)>) -> Provenance {
+        Provenance {
+            command_line: std::env::args().collect::<Vec<_>>().join(" "),
+            threads: rayon::current_num_threads(),
+            parent,
+        }
+    }
+}
+
+/// SHA-256 of bytes, hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    let mut h = Sha256::new();
+    h.update(bytes);
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// SHA-256 of a file, hex.
+pub fn file_hash(path: &Path) -> std::io::Result<String> {
+    Ok(sha256_hex(&std::fs::read(path)?))
+}
+
+/// Now as ISO 8601 UTC.
+pub fn now_iso8601() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let (days, rem) = (secs.div_euclid(86400), secs.rem_euclid(86400));
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719468;
+    let era = z.div_euclid(146097);
+    let doe = z - era * 146097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+fn vstr(s: &str) -> VarLenUnicode {
+    // VarLenUnicode rejects interior NUL bytes only; case text and paths have none after this.
+    s.replace('\0', " ").parse().expect("no NUL characters")
+}
+
+/// Writes an archive.
+pub struct ArchiveWriter {
+    file: hdf5::File,
+    path: String,
+    steps: usize,
+}
+
+/// Chunk length along the particle axis.
+const CHUNK: usize = 16384;
+
+impl ArchiveWriter {
+    fn err(&self) -> impl Fn(hdf5::Error) -> ArchiveError + '_ {
+        move |e| ArchiveError::Hdf5 {
+            path: self.path.clone(),
+            source: e,
+        }
+    }
+
+    /// Creates (truncates) the file and writes the root attributes, the case and the provenance.
+    pub fn create(
+        path: &Path,
+        format: &str,
+        dimension: u8,
+        case_text: &str,
+        prov: &Provenance,
+    ) -> Result<ArchiveWriter, ArchiveError> {
+        let p = path.display().to_string();
+        let file = hdf5::File::create(path).map_err(|e| ArchiveError::Hdf5 {
+            path: p.clone(),
+            source: e,
+        })?;
+        let w = ArchiveWriter {
+            file,
+            path: p,
+            steps: 0,
+        };
+        w.write_header(format, dimension, case_text, prov).map_err(w.err())?;
+        Ok(w)
+    }
+
+    fn write_header(
+        &self,
+        format: &str,
+        dimension: u8,
+        case_text: &str,
+        prov: &Provenance,
+    ) -> hdf5::Result<()> {
+        let f = &self.file;
+        str_attr(f, "format", format)?;
+        f.new_attr::<i64>().create("format_version")?.write_scalar(&FORMAT_VERSION)?;
+        str_attr(f, "fvp_version", env!("CARGO_PKG_VERSION"))?;
+        str_attr(f, "created", &now_iso8601())?;
+        f.new_attr::<i64>().create("dimension")?.write_scalar(&i64::from(dimension))?;
+        str_attr(f, "unit_system", "SI")?;
+        let case = f.create_group("case")?;
+        case.new_dataset::<VarLenUnicode>()
+            .create("text")?
+            .write_scalar(&vstr(case_text))?;
+        str_attr(&case, "sha256", &sha256_hex(case_text.as_bytes()))?;
+        let pv = f.create_group("provenance")?;
+        str_attr(&pv, "git_commit", option_env!("FVP_GIT_COMMIT").unwrap_or("unknown"))?;
+        let host = std::fs::read_to_string("/etc/hostname").unwrap_or_default();
+        str_attr(&pv, "host", host.trim())?;
+        pv.new_attr::<i64>().create("threads")?.write_scalar(&(prov.threads as i64))?;
+        str_attr(&pv, "command_line", &prov.command_line)?;
+        let (pf, ph) = prov.parent.clone().unwrap_or_default();
+        str_attr(&pv, "parent_file", &pf)?;
+        str_attr(&pv, "parent_sha256", &ph)?;
+        f.flush()
+    }
+
+    /// Writes the fixed particles (walls, obstacles; and the gate when `with_gate`) once, in `/static`.
+    pub fn write_static(&self, p: &Particles, with_gate: bool) -> Result<(), ArchiveError> {
+        let sel: Vec<usize> = (0..p.len())
+            .filter(|&i| match p.kind[i] {
+                Kind::Wall | Kind::Obstacle => true,
+                Kind::Gate => with_gate,
+                Kind::Fluid => false,
+            })
+            .collect();
+        let g = self.file.create_group("static").map_err(self.err())?;
+        write_particles(&g, p, &sel, false).map_err(self.err())?;
+        self.file.flush().map_err(self.err())
+    }
+
+    /// Writes `/Step#N` (the next number) with the particles selected by `moving`; flushed at once.
+    pub fn write_step(
+        &mut self,
+        time: f64,
+        step: u64,
+        dt: f64,
+        p: &Particles,
+        moving: impl Fn(Kind) -> bool,
+    ) -> Result<usize, ArchiveError> {
+        let sel: Vec<usize> = (0..p.len()).filter(|&i| moving(p.kind[i])).collect();
+        let name = format!("Step#{}", self.steps);
+        // Build under a temporary name and link it in when complete, so that a reader never sees a
+        // half-written step.
+        let tmp = format!("incomplete_{name}");
+        let res = (|| -> hdf5::Result<()> {
+            let g = self.file.create_group(&tmp)?;
+            g.new_attr::<f64>().create("TimeValue")?.write_scalar(&time)?;
+            g.new_attr::<i64>().create("step")?.write_scalar(&(step as i64))?;
+            g.new_attr::<f64>().create("dt")?.write_scalar(&dt)?;
+            write_particles(&g, p, &sel, true)?;
+            self.file.relink(&tmp, &name)?;
+            self.file.flush()
+        })();
+        res.map_err(self.err())?;
+        self.steps += 1;
+        Ok(self.steps - 1)
+    }
+
+    /// Writes named per-step series (equal lengths) under `/series`, each with its unit.
+    pub fn write_series(&self, series: &[(&str, &str, Vec<f64>)]) -> Result<(), ArchiveError> {
+        let g = match self.file.group("series") {
+            Ok(g) => g,
+            Err(_) => self.file.create_group("series").map_err(self.err())?,
+        };
+        for (name, unit, v) in series {
+            let ds = g
+                .new_dataset_builder()
+                .with_data(v.as_slice())
+                .create(*name)
+                .map_err(self.err())?;
+            str_attr(&ds, "units", unit).map_err(self.err())?;
+        }
+        self.file.flush().map_err(self.err())
+    }
+
+    /// Attaches a string attribute to the root (summary figures, stop reasons).
+    pub fn root_attr(&self, name: &str, value: &str) -> Result<(), ArchiveError> {
+        str_attr(&self.file, name, value).map_err(self.err())
+    }
+
+    pub fn steps_written(&self) -> usize {
+        self.steps
+    }
+
+    pub fn file(&self) -> &hdf5::File {
+        &self.file
+    }
+}
+
+fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
+    loc.new_attr::<VarLenUnicode>().create(name)?.write_scalar(&vstr(value))
+}
+
+fn write_particles(g: &hdf5::Group, p: &Particles, sel: &[usize], dynamic: bool) -> hdf5::Result<()> {
+    let n = sel.len();
+    let chunk = n.clamp(1, CHUNK);
+    let f64_ds = |name: &str, unit: &str, v: Vec<f64>| -> hdf5::Result<()> {
+        let ds = g
+            .new_dataset_builder()
+            .with_data(v.as_slice())
+            .chunk(chunk)
+            .shuffle()
+            .deflate(1)
+            .create(name)?;
+        str_attr(&ds, "units", unit)
+    };
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        f64_ds(axis, "m", sel.iter().map(|&i| p.pos[i][k]).collect())?;
+    }
+    if dynamic {
+        for k in 0..3 {
+            f64_ds(
+                &format!("velocity_{k}"),
+                "m/s",
+                sel.iter().map(|&i| p.vel[i][k]).collect(),
+            )?;
+        }
+        f64_ds("pressure", "Pa", sel.iter().map(|&i| p.pressure[i]).collect())?;
+    }
+    let ids: Vec<i64> = sel.iter().map(|&i| i64::from(p.id[i])).collect();
+    let ds = g
+        .new_dataset_builder()
+        .with_data(ids.as_slice())
+        .chunk(chunk)
+        .shuffle()
+        .deflate(1)
+        .create("id")?;
+    str_attr(&ds, "units", "1")?;
+    let kinds: Vec<i32> = sel.iter().map(|&i| p.kind[i] as i32).collect();
+    let ds = g
+        .new_dataset_builder()
+        .with_data(kinds.as_slice())
+        .chunk(chunk)
+        .shuffle()
+        .deflate(1)
+        .create("kind")?;
+    str_attr(&ds, "units", "1")?;
+    str_attr(
+        &ds,
+        "meaning",
+        "0 fluid, 1 wall, 2 gate, 3 obstacle",
+    )
+}
+
+/// What an archive holds, read back.
+#[derive(Debug, Clone)]
+pub struct ArchiveContents {
+    pub format: String,
+    pub dimension: i64,
+    pub case_text: String,
+    pub case_sha256: String,
+    /// (TimeValue, step, number of particles) per `/Step#N`.
+    pub steps: Vec<(f64, i64, usize)>,
+    pub static_particles: usize,
+    pub series: Vec<String>,
+}
+
+fn read_str_attr(loc: &hdf5::Location, name: &str) -> hdf5::Result<String> {
+    Ok(loc.attr(name)?.read_scalar::<VarLenUnicode>()?.as_str().to_string())
+}
+
+/// Opens an archive and lists what it holds.
+pub fn inspect(path: &Path) -> Result<ArchiveContents, ArchiveError> {
+    let ps = path.display().to_string();
+    let e = |source| ArchiveError::Hdf5 {
+        path: ps.clone(),
+        source,
+    };
+    let f = hdf5::File::open(path).map_err(e)?;
+    let format = read_str_attr(&f, "format").map_err(|_| ArchiveError::Format {
+        path: ps.clone(),
+        message: "no `format` attribute at the root: not an fvp archive".into(),
+    })?;
+    let dimension = f.attr("dimension").and_then(|a| a.read_scalar::<i64>()).map_err(e)?;
+    let case = f.group("case").map_err(e)?;
+    let case_text = case
+        .dataset("text")
+        .and_then(|d| d.read_scalar::<VarLenUnicode>())
+        .map_err(e)?
+        .as_str()
+        .to_string();
+    let case_sha256 = read_str_attr(&case, "sha256").map_err(e)?;
+    let mut steps = Vec::new();
+    let mut k = 0;
+    while let Ok(g) = f.group(&format!("Step#{k}")) {
+        let t = g.attr("TimeValue").and_then(|a| a.read_scalar::<f64>()).map_err(e)?;
+        let s = g.attr("step").and_then(|a| a.read_scalar::<i64>()).map_err(e)?;
+        let n = g.dataset("x").map(|d| d.size()).map_err(e)?;
+        steps.push((t, s, n));
+        k += 1;
+    }
+    let static_particles = f.group("static").and_then(|g| g.dataset("x")).map(|d| d.size()).unwrap_or(0);
+    let series = f.group("series").and_then(|g| g.member_names()).unwrap_or_default();
+    Ok(ArchiveContents {
+        format,
+        dimension,
+        case_text,
+        case_sha256,
+        steps,
+        static_particles,
+        series,
+    })
+}
+
+/// Reads `/Step#k` and `/static` back into particles (static first, then the step's particles).
+pub fn read_particles(path: &Path, step: usize) -> Result<Particles, ArchiveError> {
+    let ps = path.display().to_string();
+    let e = |source| ArchiveError::Hdf5 {
+        path: ps.clone(),
+        source,
+    };
+    let f = hdf5::File::open(path).map_err(e)?;
+    let mut p = Particles::default();
+    for (gname, dynamic) in [("static".to_string(), false), (format!("Step#{step}"), true)] {
+        let g = f.group(&gname).map_err(e)?;
+        let col = |name: &str| g.dataset(name).and_then(|d| d.read_raw::<f64>());
+        let (x, y, z) = (col("x").map_err(e)?, col("y").map_err(e)?, col("z").map_err(e)?);
+        let id = g.dataset("id").and_then(|d| d.read_raw::<i64>()).map_err(e)?;
+        let kind = g.dataset("kind").and_then(|d| d.read_raw::<i32>()).map_err(e)?;
+        let (vel, pr) = if dynamic {
+            (
+                [col("velocity_0").map_err(e)?, col("velocity_1").map_err(e)?, col("velocity_2").map_err(e)?],
+                col("pressure").map_err(e)?,
+            )
+        } else {
+            ([vec![0.0; x.len()], vec![0.0; x.len()], vec![0.0; x.len()]], vec![0.0; x.len()])
+        };
+        for i in 0..x.len() {
+            let k = Kind::from_code(kind[i] as u8).ok_or_else(|| ArchiveError::Format {
+                path: ps.clone(),
+                message: format!("{gname}/kind holds unknown code {}", kind[i]),
+            })?;
+            p.pos.push([x[i], y[i], z[i]]);
+            p.vel.push([vel[0][i], vel[1][i], vel[2][i]]);
+            p.pressure.push(pr[i]);
+            p.kind.push(k);
+            p.id.push(id[i] as u32);
+        }
+    }
+    Ok(p)
+}
