@@ -1,4 +1,5 @@
 //! End-to-end tests of fvp's stages, one submodule per concern (files under tests/integration/).
 mod integration {
     mod analysis;
+    mod relax;
 }
