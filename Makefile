@@ -29,4 +29,4 @@ demo: setup
 	$(CARGO) run --release -- relax cases/still_water_x2.toml --force
 
 bench: setup
-	$(CARGO) run --release --example bench_relax
+	$(CARGO) run --release --example bench_relax -- cases/still_water_x4.toml 300 50

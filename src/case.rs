@@ -325,6 +325,10 @@ pub struct SolverOptions {
     /// A solve that needs more iterations stops the run with an error.
     #[serde(default = "default_max_iter")]
     pub max_iterations: usize,
+    /// A fluid speed above this stops the run as unstable, m/s. Default: twice the free-fall speed from the
+    /// top of the domain, 2 sqrt(2 g Z) (no particle of a sound run gets near it).
+    #[serde(default)]
+    pub max_speed_mps: Option<f64>,
 }
 fn default_tol() -> f64 {
     1.0e-8
@@ -337,6 +341,7 @@ impl Default for SolverOptions {
         SolverOptions {
             tolerance: default_tol(),
             max_iterations: default_max_iter(),
+            max_speed_mps: None,
         }
     }
 }
@@ -580,6 +585,9 @@ impl Case {
             1.0,
         )?;
         in_range("solver.tolerance", self.solver.tolerance, 1e-14, 1e-2)?;
+        if let Some(v) = self.solver.max_speed_mps {
+            positive("solver.max_speed_mps", v)?;
+        }
         if self.solver.max_iterations == 0 {
             return Err(bad("solver.max_iterations", "0".into(), "must be at least 1"));
         }

@@ -107,13 +107,13 @@ pub struct RelaxOutcome {
     pub hydrostatic: Hydrostatic,
     /// Hydrostatic fit after the first step (how far a single projection gets).
     pub first_step: Option<Hydrostatic>,
+    /// The error that stopped the run early, if any: the history up to it is kept.
+    pub error: Option<SimError>,
 }
 
-/// Runs the relaxation of a case; `on_step` sees every step (progress display).
-pub fn relax(
-    case: &Case,
-    mut on_step: impl FnMut(&StepReport, &Simulation),
-) -> Result<RelaxOutcome, SimError> {
+/// Runs the relaxation of a case; `on_step` sees every step (progress display). A run that fails
+/// (instability, solver failure) still returns its history, with the error in [`RelaxOutcome::error`].
+pub fn relax(case: &Case, mut on_step: impl FnMut(&StepReport, &Simulation)) -> RelaxOutcome {
     let scene = Scene::build(case);
     let depth = water_depth(case, &scene);
     let centre = {
@@ -126,8 +126,16 @@ pub fn relax(
     let mut history: Vec<RelaxSample> = Vec::new();
     let mut first_step = None;
     let kg = (sim.scene.particles.fluid_count() as f64) * sim.params.rho * sim.params.geometry.volume;
+    let mut error = None;
     let (settled, stop_reason) = loop {
-        let rep = sim.step()?;
+        let rep = match sim.step() {
+            Ok(r) => r,
+            Err(e) => {
+                let msg = e.to_string();
+                error = Some(e);
+                break (false, format!("stopped: {msg}"));
+            }
+        };
         if spec.damping_per_s > 0.0 {
             let f = (1.0 - spec.damping_per_s * rep.dt).max(0.0);
             let p = &mut sim.scene.particles;
@@ -182,14 +190,15 @@ pub fn relax(
         }
     };
     let hydrostatic = hydrostatic_fit(&sim, depth);
-    Ok(RelaxOutcome {
+    RelaxOutcome {
         sim,
         history,
         settled,
         stop_reason,
         hydrostatic,
         first_step,
-    })
+        error,
+    }
 }
 
 /// Pressure of the fluid particle nearest the floor below a point (x, y).

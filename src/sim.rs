@@ -36,6 +36,16 @@ pub enum SimError {
         iterations: usize,
         residual: f64,
     },
+    #[error(
+        "unstable at step {step} (t = {time:.5} s): a fluid particle moves at {speed:.3} m/s, above the \
+         limit {limit:.3} m/s (solver.max_speed_mps); reduce the time step or enable a method remedy"
+    )]
+    Unstable {
+        step: u64,
+        time: f64,
+        speed: f64,
+        limit: f64,
+    },
     #[error("every fluid particle has left the tank by step {step} (t = {time:.5} s)")]
     NoFluid { step: u64, time: f64 },
 }
@@ -135,6 +145,8 @@ pub struct Simulation {
     unknown_of: Vec<u32>,
     /// Velocity of the gate particles (prescribed), m/s.
     pub gate_velocity: [f64; 3],
+    /// Fluid speed above which the run is declared unstable, m/s.
+    pub speed_limit: f64,
 }
 
 const NONE: u32 = u32::MAX;
@@ -143,7 +155,12 @@ impl Simulation {
     pub fn new(params: Params, scene: Scene) -> Simulation {
         let (lo, hi) = scene.domain(params.geometry.re);
         let search = NeighbourSearch::new(lo, hi, params.geometry.re, params.skin);
+        let speed_limit = params
+            .solver
+            .max_speed_mps
+            .unwrap_or_else(|| 2.0 * (2.0 * params.g.max(1.0) * (hi[2] - lo[2])).sqrt());
         Simulation {
+            speed_limit,
             params,
             scene,
             time: 0.0,
@@ -420,14 +437,11 @@ impl Simulation {
 
         // 4. Advection (fluid) and the prescribed motion of the gate.
         let p = &mut self.scene.particles;
-        for i in 0..n {
-            match p.kind[i] {
-                Kind::Fluid | Kind::Gate => {
-                    for k in 0..3 {
-                        p.pos[i][k] += dt * vel[i][k];
-                    }
+        for ((x, v), k) in p.pos.iter_mut().zip(vel.iter()).zip(p.kind.iter()) {
+            if matches!(k, Kind::Fluid | Kind::Gate) {
+                for (xc, vc) in x.iter_mut().zip(v) {
+                    *xc += dt * vc;
                 }
-                _ => {}
             }
         }
         p.vel = vel;
@@ -449,6 +463,14 @@ impl Simulation {
                 (0.5 * m * v2, v2.sqrt(), usize::from(!scene.in_tank(&p.pos[i])))
             })
             .reduce(|| (0.0, 0.0, 0), |a, b| (a.0 + b.0, a.1.max(b.1), a.2 + b.2));
+        if vmax > self.speed_limit {
+            return Err(SimError::Unstable {
+                step: self.steps,
+                time: self.time,
+                speed: vmax,
+                limit: self.speed_limit,
+            });
+        }
         let t5 = Instant::now();
         self.times.neighbours += t1 - t0;
         self.times.pairs += t2 - t1;
@@ -579,8 +601,8 @@ impl Simulation {
                 let vn: f64 = (0..3).map(|k| (vj[k] - old[i][k]) * q.n[k]).sum();
                 if vn < 0.0 {
                     let share = if kind[j].is_fluid() { 0.5 } else { 1.0 };
-                    for k in 0..3 {
-                        v[k] += (1.0 + e) * share * vn * q.n[k];
+                    for (vc, nc) in v.iter_mut().zip(q.n) {
+                        *vc += (1.0 + e) * share * vn * nc;
                     }
                 }
             }

@@ -9,7 +9,9 @@ use thiserror::Error;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum AnalysisError {
     /// The time and value arrays of a series differ in length.
-    #[error("time and value arrays differ in length ({t} times, {p} values); give one time per value")]
+    #[error(
+        "time and value arrays differ in length ({t} times, {p} values); give one time per value"
+    )]
     LengthMismatch {
         /// Number of time samples.
         t: usize,

@@ -303,10 +303,7 @@ impl Parser<'_> {
                     self.pos += 1;
                     Ok(inner)
                 }
-                _ => Err(self.error(format!(
-                    "the '(' at character {} is not closed",
-                    start + 1
-                ))),
+                _ => Err(self.error(format!("the '(' at character {} is not closed", start + 1))),
             };
         }
         if c.is_ascii_digit() || c == b'.' {
@@ -364,12 +361,9 @@ impl Parser<'_> {
         }
         let s = &self.text[start..end];
         self.pos = end;
-        s.parse::<f64>().map(Node::Number).map_err(|_| {
-            self.error(format!(
-                "{s:?} at character {} is not a number",
-                start + 1
-            ))
-        })
+        s.parse::<f64>()
+            .map(Node::Number)
+            .map_err(|_| self.error(format!("{s:?} at character {} is not a number", start + 1)))
     }
 
     fn call(&mut self, name: &str, start: usize) -> Result<Node, AnalysisError> {
@@ -459,6 +453,10 @@ mod tests {
         assert!(msg("a b").contains("unexpected 'b' at character 3"));
         assert!(msg("atan2(a)").contains("takes 2 argument(s), got 1"));
         let e = Expr::parse("a / b", &["a", "b"]).unwrap();
-        assert!(e.eval(&[1.0, 0.0]).unwrap_err().to_string().contains("evaluates to inf"));
+        assert!(e
+            .eval(&[1.0, 0.0])
+            .unwrap_err()
+            .to_string()
+            .contains("evaluates to inf"));
     }
 }

@@ -262,12 +262,11 @@ mod tests {
         let f = moving_average(&t, &p, Window::Steps(h)).unwrap();
         let m = (2 * h + 1) as f64;
         let factor = (PI * m * dt / period).sin() / (m * (PI * dt / period).sin());
-        for i in h..n - h {
+        for (i, (v, x)) in f.values.iter().zip(&p).enumerate().take(n - h).skip(h) {
             assert!(
-                (f.values[i] - factor * p[i]).abs() < 1e-12,
-                "i = {i}: {} vs {}",
-                f.values[i],
-                factor * p[i]
+                (v - factor * x).abs() < 1e-12,
+                "i = {i}: {v} vs {}",
+                factor * x
             );
         }
     }
@@ -336,11 +335,8 @@ mod tests {
         let k = 7;
         let f = moving_average(&t, &p, Window::Seconds(k as f64 * dt)).unwrap();
         for i in k..300 - k {
-            let mut s = 0.0;
-            for j in i - k..=i + k {
-                let wgt = if j == i - k || j == i + k { 0.5 } else { 1.0 };
-                s += wgt * p[j];
-            }
+            let window = &p[i - k..=i + k];
+            let s: f64 = window.iter().sum::<f64>() - 0.5 * (window[0] + window[2 * k]);
             let expect = s / (2 * k) as f64;
             assert!((f.values[i] - expect).abs() < 1e-9, "{i}");
         }
@@ -358,7 +354,10 @@ mod tests {
             .apply(&t, &c)
             .unwrap();
             assert_eq!(f.values.len(), 101);
-            assert!(f.values.iter().all(|v| (v - 2.5).abs() < 1e-12), "{edges:?}");
+            assert!(
+                f.values.iter().all(|v| (v - 2.5).abs() < 1e-12),
+                "{edges:?}"
+            );
         }
         // Truncated at the start: the window is [t0, t0 + h]; for p = t the mean is t0 + h/2.
         let p = t.clone();
@@ -404,7 +403,7 @@ mod tests {
     fn describe_states_the_averaging() {
         let t = [0.0, 1.0];
         let f = moving_average(&t, &[1.0, 2.0], Window::Steps(500)).unwrap();
-        assert!(f.describe().contains("1001 samples, sample mean"));
+        assert!(f.describe().contains("(1001 samples), sample mean"));
         let f = moving_average(&t, &[1.0, 2.0], Window::Seconds(0.05)).unwrap();
         assert!(f.describe().contains("time-weighted"));
     }

@@ -40,10 +40,15 @@
 //! r(x_i, x_j) of 5.2.2, eq. 14). The correlation matrix must be positive semi-definite.
 //!
 //! # Effective degrees of freedom with correlated inputs
-//! The Welch-Satterthwaite formula (G.4.1, eq. G.2b) is derived for independent inputs; the GUM gives
-//! no rule for correlated ones. Here the numerator is the full u_c^4 including the correlation terms
-//! and the denominator is sum (c_i u_i)^4 / nu_i over the inputs: when correlations reduce u_c this
-//! lowers nu_eff (the conservative side); when every nu_i is infinite nu_eff is infinite regardless.
+//! The Welch-Satterthwaite formula (G.4.1, eq. G.2b) is derived for independent components; the GUM
+//! gives no rule for correlated ones. Here inputs linked by non-zero correlations (directly or through
+//! other inputs) are pooled into one group, and each group's variance
+//! u_g^2 = sum_{i,j in g} r_ij c_i u_i c_j u_j enters eq. (G.2b) as one independent component:
+//! nu_eff = u_c^4 / sum_g u_g^4 / nu_g. The group's nu_g is the members' common degrees of freedom when
+//! they agree, which is exact when their estimates come from the same n observations (as in H.2: the
+//! estimated variance of sum c_i x_i is then a scaled chi-square with n - 1 degrees of freedom), and the
+//! smallest member's otherwise (the conservative side). Without correlations this is eq. (G.2b) itself;
+//! when every nu_i is infinite nu_eff is infinite.
 //!
 //! # Shares
 //! `share` is (c_i u_i)^2 / sum_j (c_j u_j)^2, the input's part of the uncorrelated sum of squares
@@ -485,9 +490,9 @@ fn validate_input(raw: RawInput, index: usize, has_model: bool) -> Result<Input,
     let who = format!("input '{name}'");
     let finite = |key: &str, v: Option<f64>| -> Result<Option<f64>, AnalysisError> {
         match v {
-            Some(x) if !x.is_finite() => Err(err(format!(
-                "{who}: `{key}` = {x} is not a finite number"
-            ))),
+            Some(x) if !x.is_finite() => {
+                Err(err(format!("{who}: `{key}` = {x} is not a finite number")))
+            }
             other => Ok(other),
         }
     };
@@ -796,9 +801,10 @@ impl Budget {
         Ok(budget)
     }
 
-    /// Validates the budget's invariants (also for budgets built in code): unique names; u finite and
-    /// >= 0; c finite; dof > 0; coverage level in (0, 1) or k > 0; correlations name two different
-    /// known inputs once, with r in [-1, 1]; a positive semi-definite correlation matrix.
+    /// Validates the budget's invariants (also for budgets built in code): unique names; every u
+    /// finite and not negative; c finite; dof > 0; coverage level in (0, 1) or k > 0; correlations
+    /// name two different known inputs once, with r in [-1, 1]; a positive semi-definite correlation
+    /// matrix.
     pub fn check(&self) -> Result<(), AnalysisError> {
         if self.inputs.is_empty() {
             return Err(err("the budget has no inputs".into()));
@@ -945,7 +951,8 @@ impl Budget {
 
     /// Evaluates the model at the estimates and fills in the sensitivity coefficients of inputs whose
     /// c comes from the model, by central differences with Richardson extrapolation; the step is
-    /// max(u_i / 100, 1e-7 |x_i|) (1e-7 when both are zero).
+    /// max(u_i / 10, 1e-7 |x_i|) (1e-7 when both are zero): the scale over which the model is
+    /// linearised, and large enough that rounding in f stays negligible.
     fn apply_model(&mut self) -> Result<(), AnalysisError> {
         let Some(text) = self.model.clone() else {
             return Ok(());
@@ -978,7 +985,7 @@ impl Budget {
         self.estimate = Some(y);
         for i in 0..self.inputs.len() {
             let u = self.inputs[i].u;
-            let mut h = (0.01 * u).max(1e-7 * x[i].abs());
+            let mut h = (0.1 * u).max(1e-7 * x[i].abs());
             if h == 0.0 {
                 h = 1e-7;
             }
@@ -1020,8 +1027,8 @@ impl Budget {
             }
         }
         let u_c = variance.sqrt();
-        let dofs: Vec<f64> = self.inputs.iter().map(|x| x.dof).collect();
-        let nu_eff = welch_satterthwaite(u_c, &cu, &dofs);
+        let (group_u, group_dof) = self.dof_groups(&cu, &r);
+        let nu_eff = welch_satterthwaite(u_c, &group_u, &group_dof);
         let coverage = match self.coverage {
             Coverage::Factor(k) => CoverageResult {
                 method: "fixed",
@@ -1031,7 +1038,10 @@ impl Budget {
             },
             Coverage::Level(level) => {
                 let dof = match self.dof_rounding {
-                    DofRounding::Truncate if nu_eff.is_finite() && nu_eff >= 1.0 => nu_eff.floor(),
+                    // the tolerance keeps an integer nu_eff (4 from 3.9999999999) from dropping by one
+                    DofRounding::Truncate if nu_eff.is_finite() && nu_eff >= 1.0 => {
+                        (nu_eff * (1.0 + 1e-9)).floor()
+                    }
                     _ => nu_eff,
                 };
                 CoverageResult {
@@ -1092,6 +1102,47 @@ impl Budget {
         })
     }
 
+    /// The components for Welch-Satterthwaite: inputs linked (directly or through others) by non-zero
+    /// correlations form one group, whose variance sum_{i,j in g} r_ij c_i u_i c_j u_j enters as one
+    /// component with the members' common degrees of freedom, or the smallest of them when they
+    /// differ. Returns (sqrt of each group variance, its degrees of freedom); uncorrelated inputs are
+    /// groups of one, which gives eq. (G.2b) unchanged.
+    fn dof_groups(&self, cu: &[f64], r: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
+        let n = cu.len();
+        let mut group: Vec<usize> = (0..n).collect();
+        fn root(g: &mut [usize], mut i: usize) -> usize {
+            while g[i] != i {
+                g[i] = g[g[i]];
+                i = g[i];
+            }
+            i
+        }
+        for (i, row) in r.iter().enumerate() {
+            for (j, &rij) in row.iter().enumerate().skip(i + 1) {
+                if rij != 0.0 {
+                    let (a, b) = (root(&mut group, i), root(&mut group, j));
+                    group[a.max(b)] = a.min(b);
+                }
+            }
+        }
+        let mut variance = vec![0.0; n];
+        let mut dof = vec![f64::NAN; n];
+        for i in 0..n {
+            let g = root(&mut group, i);
+            for j in 0..n {
+                if root(&mut group, j) == g {
+                    variance[g] += r[i][j] * cu[i] * cu[j];
+                }
+            }
+            let nu = self.inputs[i].dof;
+            dof[g] = if dof[g].is_nan() { nu } else { dof[g].min(nu) };
+        }
+        (0..n)
+            .filter(|&i| root(&mut group, i) == i)
+            .map(|g| (variance[g].max(0.0).sqrt(), dof[g]))
+            .unzip()
+    }
+
     /// The correlation coefficient r between inputs `a` and `b` (all else unchanged) that makes the
     /// combined standard uncertainty equal `target_u_c`: u_c^2 is linear in r, so
     /// r = (target^2 - u_c^2 without this pair's term) / (2 c_a u_a c_b u_b). Used to reconcile a
@@ -1113,16 +1164,15 @@ impl Budget {
         };
         let (ia, ib) = (find(a)?, find(b)?);
         if ia == ib {
-            return Err(err(format!(
-                "name two different inputs, not '{a}' twice"
-            )));
+            return Err(err(format!("name two different inputs, not '{a}' twice")));
         }
         let mut without = self.clone();
         without.correlations.retain(|c| {
             !((c.between[0] == a && c.between[1] == b) || (c.between[0] == b && c.between[1] == a))
         });
         let base = without.evaluate()?.variance;
-        let cross = 2.0 * self.inputs[ia].c * self.inputs[ia].u * self.inputs[ib].c * self.inputs[ib].u;
+        let cross =
+            2.0 * self.inputs[ia].c * self.inputs[ia].u * self.inputs[ib].c * self.inputs[ib].u;
         if cross == 0.0 {
             return Err(err(format!(
                 "'{a}' or '{b}' contributes nothing (c u = 0), so no correlation between them \
@@ -1165,14 +1215,46 @@ pub fn format_sig(x: f64, sig: usize) -> String {
         return "0".into();
     }
     if !x.is_finite() {
-        return if x.is_nan() { "NaN".into() } else if x > 0.0 { "inf".into() } else { "-inf".into() };
+        return if x.is_nan() {
+            "NaN".into()
+        } else if x > 0.0 {
+            "inf".into()
+        } else {
+            "-inf".into()
+        };
     }
-    let exp = x.abs().log10().floor() as i32;
-    if (-3..6).contains(&exp) {
+    let sig = sig.max(1);
+    // The exponent after rounding to `sig` digits (0.99996 -> 1.000e0 at 4 digits).
+    let sci = format!("{:.*e}", sig - 1, x);
+    let exp: i32 = sci
+        .rsplit('e')
+        .next()
+        .and_then(|e| e.parse().ok())
+        .unwrap_or(0);
+    if exp >= -3 && exp < (sig as i32).max(6) {
         let decimals = (sig as i32 - 1 - exp).max(0) as usize;
         format!("{x:.decimals$}")
     } else {
-        format!("{:.*e}", sig.saturating_sub(1), x)
+        sci
+    }
+}
+
+/// "99.00" -> "99", "99.50" -> "99.5".
+fn trim_zeros(s: &str) -> String {
+    if s.contains('.') && !s.contains('e') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s.to_string()
+    }
+}
+
+/// An estimate as written when it is short (0.999, 87.96, 50000623), else with 7 significant digits.
+fn format_estimate(x: f64) -> String {
+    let s = format!("{x}");
+    if s.len() <= 10 {
+        s
+    } else {
+        format_sig(x, 7)
     }
 }
 
@@ -1202,14 +1284,21 @@ impl BudgetResult {
         } else {
             format!(" {}", self.unit)
         };
-        let header = [
+        let header = vec![
             "input".to_string(),
             "estimate".into(),
             "u".into(),
             "type".into(),
             "distribution".into(),
             "c".into(),
-            format!("c*u{}", if unit.is_empty() { String::new() } else { format!(" [{}]", self.unit) }),
+            format!(
+                "c*u{}",
+                if unit.is_empty() {
+                    String::new()
+                } else {
+                    format!(" [{}]", self.unit)
+                }
+            ),
             "dof".into(),
             "share %".into(),
         ];
@@ -1217,14 +1306,18 @@ impl BudgetResult {
         for x in &self.inputs {
             rows.push(vec![
                 x.name.clone(),
-                x.estimate.map_or("-".into(), |v| format_sig(v, 6)),
+                x.estimate.map_or("-".into(), format_estimate),
                 format_sig(x.u, 4),
                 format!("{:?}", x.kind),
                 x.distribution.label().into(),
                 format_sig(x.c, 4),
                 format_sig(x.contribution, 4),
                 format_dof(x.dof, x.dof_given),
-                format!("{:.2}", x.share_percent),
+                if x.share_percent > 0.0 && x.share_percent < 0.01 {
+                    format_sig(x.share_percent, 2)
+                } else {
+                    format!("{:.2}", x.share_percent)
+                },
             ]);
         }
         let ncol = rows[0].len();
@@ -1236,9 +1329,17 @@ impl BudgetResult {
             out.push_str(&self.title);
             out.push('\n');
         }
-        out.push_str(&format!("measurand: {}{}", self.measurand, if unit.is_empty() { String::new() } else { format!(" [{}]", self.unit) }));
+        out.push_str(&format!(
+            "measurand: {}{}",
+            self.measurand,
+            if unit.is_empty() {
+                String::new()
+            } else {
+                format!(" [{}]", self.unit)
+            }
+        ));
         if let Some(y) = self.estimate {
-            out.push_str(&format!(", estimate {}{unit}", format_sig(y, 6)));
+            out.push_str(&format!(", estimate {}{unit}", format_sig(y, 8)));
         }
         if let Some(m) = &self.model {
             out.push_str(&format!(", model {} = {m}", self.measurand));
@@ -1277,18 +1378,26 @@ impl BudgetResult {
             ));
         }
         if !self.correlations.is_empty() {
+            let unit2 = if unit.is_empty() {
+                String::new()
+            } else {
+                format!("{unit}^2")
+            };
             out.push_str(&format!(
-                "sum (c u)^2 = {}{}^2, correlation terms 2 sum r c u c u = {}{}^2 (JCGM 100:2008 5.2.2)\n",
+                "sum (c u)^2 = {}{unit2}, correlation terms 2 sum r c u c u = {}{unit2} \
+                 (JCGM 100:2008 5.2.2)\n",
                 format_sig(self.uncorrelated_variance, 4),
-                unit,
                 format_sig(self.correlation_variance, 4),
-                unit
             ));
         }
         out.push_str(&format!(
             "u_c    = {}{unit}   combined standard uncertainty (JCGM 100:2008 {})\n",
             format_sig(self.combined_uncertainty, 4),
-            if self.correlations.is_empty() { "5.1.2" } else { "5.2.2" }
+            if self.correlations.is_empty() {
+                "5.1.2"
+            } else {
+                "5.2.2"
+            }
         ));
         out.push_str(&format!(
             "nu_eff = {}   effective degrees of freedom (Welch-Satterthwaite, G.4.1)\n",
@@ -1296,9 +1405,9 @@ impl BudgetResult {
         ));
         let k_line = match (self.coverage.level, self.coverage.dof) {
             (Some(level), Some(dof)) => format!(
-                "k      = {:.4}   Student t at {}% and {} degrees of freedom{} (G.3.4, G.4.1)\n",
+                "k      = {:.4}   Student t at {} % and {} degrees of freedom{} (G.3.4, G.4.1)\n",
                 self.coverage.k,
-                format_sig(100.0 * level, 4),
+                trim_zeros(&format_sig(100.0 * level, 4)),
                 format_dof(dof, true),
                 if self.dof_rounding == DofRounding::Truncate && self.effective_dof.is_finite() {
                     " (nu_eff truncated)"
@@ -1379,6 +1488,48 @@ c = -2.0
     }
 
     #[test]
+    fn correlated_inputs_enter_welch_satterthwaite_as_one_group() {
+        // x and y correlated (dof 4 each, e.g. from the same 5 readings): group variance
+        // 9 + 16 + 2 (0.5)(3)(-4) = 13 with 4 dof; z independent, variance 1, dof 10.
+        let text = r#"
+[[input]]
+name = "x"
+u = 3.0
+c = 1.0
+dof = 4
+[[input]]
+name = "y"
+u = 2.0
+c = -2.0
+dof = 4
+[[input]]
+name = "z"
+u = 1.0
+c = 1.0
+dof = 10
+[[correlation]]
+between = ["y", "x"]
+r = 0.5
+"#;
+        let r = budget(text).unwrap().evaluate().unwrap();
+        assert!((r.variance - 14.0).abs() < 1e-12);
+        let expect = 14.0f64.powi(2) / (13.0f64.powi(2) / 4.0 + 1.0 / 10.0);
+        assert!(
+            (r.effective_dof - expect).abs() < 1e-12,
+            "{}",
+            r.effective_dof
+        );
+        // different dof in a group: the smallest is used
+        let text = text.replacen("dof = 4", "dof = 9", 1);
+        let r = budget(&text).unwrap().evaluate().unwrap();
+        assert!(
+            (r.effective_dof - expect).abs() < 1e-12,
+            "{}",
+            r.effective_dof
+        );
+    }
+
+    #[test]
     fn type_a_readings_and_type_b_distributions() {
         let text = r#"
 [[input]]
@@ -1421,7 +1572,9 @@ c = 1
         assert!((b.inputs[2].u - 6.0 / 6f64.sqrt()).abs() < 1e-14);
         assert!((b.inputs[3].u - 0.25).abs() < 1e-15);
         assert!((b.inputs[4].u - 1.0).abs() < 1e-12);
-        assert!(b.inputs[1..].iter().all(|x| x.kind == EvaluationType::B && x.dof.is_infinite()));
+        assert!(b.inputs[1..]
+            .iter()
+            .all(|x| x.kind == EvaluationType::B && x.dof.is_infinite()));
         // nu_eff = u_c^4 / (u_r^4 / 4) with only the readings finite
         let res = b.evaluate().unwrap();
         let expect = res.combined_uncertainty.powi(4) / (0.5f64.powi(2) / 4.0);
@@ -1491,7 +1644,11 @@ u = 0.5
             r,
         });
         assert!((b2.evaluate().unwrap().combined_uncertainty - 4.0).abs() < 1e-12);
-        assert!(b.correlation_for("x", "y", 100.0).unwrap_err().to_string().contains("outside [-1, 1]"));
+        assert!(b
+            .correlation_for("x", "y", 100.0)
+            .unwrap_err()
+            .to_string()
+            .contains("outside [-1, 1]"));
         assert!(b.correlation_for("x", "z", 4.0).is_err());
     }
 
@@ -1499,31 +1656,58 @@ u = 0.5
     fn bad_budgets_are_rejected_with_named_problems() {
         let base = "[[input]]\nname = \"rho\"\nc = 1\n";
         let m = msg(&format!("{base}u = -1e-3\n"));
-        assert!(m.contains("input 'rho'") && m.contains("negative standard uncertainty"), "{m}");
+        assert!(
+            m.contains("input 'rho'") && m.contains("negative standard uncertainty"),
+            "{m}"
+        );
         let m = msg(&format!("{base}u = nan\n"));
-        assert!(m.contains("input 'rho'") && m.contains("not a finite number"), "{m}");
+        assert!(
+            m.contains("input 'rho'") && m.contains("not a finite number"),
+            "{m}"
+        );
         let m = msg(base);
         assert!(m.contains("input 'rho' has no uncertainty"), "{m}");
         let m = msg("[[input]]\nname = \"rho\"\nu = 1\n");
-        assert!(m.contains("input 'rho' has no sensitivity coefficient `c`"), "{m}");
-        let m = msg(&format!("{base}u = 1\nsigma = 2\n"));
         assert!(
-            m.contains("line 4") && m.contains("[[input]] #1 (\"rho\")") && m.contains("unknown field `sigma`"),
+            m.contains("input 'rho' has no sensitivity coefficient `c`"),
             "{m}"
         );
-        let m = msg(&format!("{base}u = 1\n[[input]]\nname = \"rho\"\nu = 2\nc = 1\n"));
+        let m = msg(&format!("{base}u = 1\nsigma = 2\n"));
+        assert!(
+            m.contains("line 5")
+                && m.contains("[[input]] #1 (\"rho\")")
+                && m.contains("unknown field `sigma`"),
+            "{m}"
+        );
+        let m = msg(&format!(
+            "{base}u = 1\n[[input]]\nname = \"rho\"\nu = 2\nc = 1\n"
+        ));
         assert!(m.contains("two inputs are named 'rho'"), "{m}");
         let two = format!("{base}u = 1\n[[input]]\nname = \"T\"\nu = 2\nc = 1\n");
-        let m = msg(&format!("{two}[[correlation]]\nbetween = [\"rho\", \"T\"]\nr = 1.5\n"));
-        assert!(m.contains("'rho' and 'T'") && m.contains("outside [-1, 1]"), "{m}");
-        let m = msg(&format!("{two}[[correlation]]\nbetween = [\"rho\", \"X\"]\nr = 0.5\n"));
+        let m = msg(&format!(
+            "{two}[[correlation]]\nbetween = [\"rho\", \"T\"]\nr = 1.5\n"
+        ));
+        assert!(
+            m.contains("'rho' and 'T'") && m.contains("outside [-1, 1]"),
+            "{m}"
+        );
+        let m = msg(&format!(
+            "{two}[[correlation]]\nbetween = [\"rho\", \"X\"]\nr = 0.5\n"
+        ));
         assert!(m.contains("no input named 'X'"), "{m}");
-        let m = msg(&format!("{two}[[correlation]]\nbetween = [\"rho\", \"rho\"]\nr = 0.5\n"));
+        let m = msg(&format!(
+            "{two}[[correlation]]\nbetween = [\"rho\", \"rho\"]\nr = 0.5\n"
+        ));
         assert!(m.contains("correlated with itself"), "{m}");
-        let m = msg(&format!("{two}[[correlation]]\nbetween = [\"rho\", \"T\"]\n"));
+        let m = msg(&format!(
+            "{two}[[correlation]]\nbetween = [\"rho\", \"T\"]\n"
+        ));
         assert!(m.contains("no coefficient `r`"), "{m}");
         let m = msg(&format!("{base}a = 1\n"));
-        assert!(m.contains("needs distribution = \"uniform\" or \"triangular\""), "{m}");
+        assert!(
+            m.contains("needs distribution = \"uniform\" or \"triangular\""),
+            "{m}"
+        );
         let m = msg(&format!("{base}u = 1\ntype = \"C\"\n"));
         assert!(m.contains("neither \"A\" nor \"B\""), "{m}");
         let m = msg(&format!("{base}u = 1\na = 2\ndistribution = \"uniform\"\n"));
@@ -1548,7 +1732,9 @@ u = 0.5
             text.push_str(&format!("[[input]]\nname = \"{n}\"\nu = 1\nc = 1\n"));
         }
         for (x, y, r) in [("a", "b", 0.9), ("b", "c", 0.9), ("a", "c", -0.9)] {
-            text.push_str(&format!("[[correlation]]\nbetween = [\"{x}\", \"{y}\"]\nr = {r}\n"));
+            text.push_str(&format!(
+                "[[correlation]]\nbetween = [\"{x}\", \"{y}\"]\nr = {r}\n"
+            ));
         }
         let m = msg(&text);
         assert!(m.contains("not positive semi-definite"), "{m}");
@@ -1561,6 +1747,9 @@ u = 0.5
         assert_eq!(format_sig(6.62e-5, 3), "6.62e-5");
         assert_eq!(format_sig(-861.0, 4), "-861.0");
         assert_eq!(format_sig(50_000_623.0, 6), "5.00006e7");
+        assert_eq!(format_sig(50_000_838.4, 8), "50000838");
+        assert_eq!(format_sig(0.99999998, 4), "1.000");
+        assert_eq!(format_sig(-12931.6, 4), "-12932");
         assert_eq!(format_sig(0.0577, 4), "0.05770");
     }
 }

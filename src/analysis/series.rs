@@ -195,7 +195,8 @@ mod tests {
 
     #[test]
     fn series_reader_accepts_header_comments_commas_and_blanks() {
-        let s = read_series("# trial 3\ntime,pressure\n0.0, 1.5\n\n0.1\t2.5 # peak\n0.2 3.0\n").unwrap();
+        let s = read_series("# trial 3\ntime,pressure\n0.0, 1.5\n\n0.1\t2.5 # peak\n0.2 3.0\n")
+            .unwrap();
         assert_eq!(s.t, vec![0.0, 0.1, 0.2]);
         assert_eq!(s.p, vec![1.5, 2.5, 3.0]);
     }
@@ -211,15 +212,27 @@ mod tests {
             }
         );
         let e = read_series("0 1\n0.1 2 3\n").unwrap_err();
-        assert!(e.to_string().contains("line 2: expected two columns"), "{e}");
+        assert!(
+            e.to_string().contains("line 2: expected two columns"),
+            "{e}"
+        );
         let e = read_series("0 1\n0 2\n").unwrap_err();
-        assert!(matches!(e, AnalysisError::NonMonotonicTime { index: 1, .. }), "{e}");
+        assert!(
+            matches!(e, AnalysisError::NonMonotonicTime { index: 1, .. }),
+            "{e}"
+        );
     }
 
     #[test]
     fn values_reader_reads_one_per_line() {
-        assert_eq!(read_values("1\n# c\n2.5\n\n-3e-1\n").unwrap(), vec![1.0, 2.5, -0.3]);
-        assert!(read_values("1\nnan\n").unwrap_err().to_string().contains("line 2"));
+        assert_eq!(
+            read_values("1\n# c\n2.5\n\n-3e-1\n").unwrap(),
+            vec![1.0, 2.5, -0.3]
+        );
+        assert!(read_values("1\nnan\n")
+            .unwrap_err()
+            .to_string()
+            .contains("line 2"));
     }
 
     #[test]

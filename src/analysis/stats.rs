@@ -89,6 +89,9 @@ fn cornish_fisher(z: f64, nu: f64) -> f64 {
 /// central: F(t) - 1/2 = I_{t^2/(nu+t^2)}(1/2, nu/2) / 2; tail: 1 - F(t) = I_{nu/(nu+t^2)}(nu/2, 1/2) / 2.
 fn t_root(p: f64, nu: f64, z: f64) -> f64 {
     let (q, c, sign) = tails(p);
+    if c == 0.0 {
+        return 0.0;
+    }
     let Ok(dist) = StudentsT::new(0.0, 1.0, nu) else {
         return f64::NAN; // unreachable: nu > 0 and finite was checked by the caller
     };
@@ -256,7 +259,7 @@ pub struct Peak {
 pub fn peak(t: &[f64], p: &[f64], range: Option<(f64, f64)>) -> Result<Peak, AnalysisError> {
     check_series(t, p)?;
     let (t0, t1) = range.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
-    if range.is_some() && !(t1 >= t0) {
+    if range.is_some() && (t1 < t0 || t0.is_nan() || t1.is_nan()) {
         return Err(AnalysisError::EmptyInterval { t0, t1 });
     }
     let mut best: Option<Peak> = None;
@@ -287,19 +290,19 @@ mod tests {
     // Reference quantiles computed to 20 digits with mpmath (40-digit arithmetic, root of the exact
     // incomplete-beta form of the t distribution function); the first three match printed tables.
     const REFERENCE: &[(f64, f64, f64)] = &[
-        (0.975, 10.0, 2.2281388519862742),
-        (0.975, 4.0, 2.7764451051977935),
-        (0.995, 16.0, 2.9207816224250996),
-        (0.975, 2.5, 3.5746548420036818),
-        (0.9995, 50.0, 3.4960128818111759),
-        (0.995, 1999.0, 2.5782910195219232),
-        (0.995, 2000.0, 2.5782897875575187),
-        (0.995, 1e4, 2.5763210466685286),
-        (0.975, 1e4, 1.9602012398906259),
+        (0.975, 10.0, 2.2281388519862744),
+        (0.975, 4.0, 2.7764451051977934),
+        (0.995, 16.0, 2.9207816224250998),
+        (0.975, 2.5, 3.574654842003682),
+        (0.9995, 50.0, 3.496012881811176),
+        (0.995, 1999.0, 2.578291019521923),
+        (0.995, 2000.0, 2.5782897875575186),
+        (0.995, 1e4, 2.5763210466685287),
+        (0.975, 1e4, 1.960201239890626),
         (0.975, 1e5, 1.9599877075346093),
-        (0.975, 1e6, 1.9599663568141067),
-        (0.975, 1e8, 1.9599640082627664),
-        (0.975, 1e12, 1.9599639845424261),
+        (0.975, 1e6, 1.9599663568141068),
+        (0.975, 1e8, 1.9599640082627665),
+        (0.975, 1e12, 1.9599639845424262),
         (0.975, f64::INFINITY, 1.959963984540054),
     ];
 
@@ -319,7 +322,10 @@ mod tests {
             );
             // symmetric lower tail
             let low = t_quantile(1.0 - p, dof).unwrap();
-            assert!((low + expect).abs() < 1e-9, "lower tail at dof {dof}: {low}");
+            assert!(
+                (low + expect).abs() < 1e-9,
+                "lower tail at dof {dof}: {low}"
+            );
         }
         // Four-digit table values (JCGM 100:2008 Table G.2).
         assert_eq!(format!("{:.4}", t_quantile(0.975, 10.0).unwrap()), "2.2281");
@@ -438,7 +444,10 @@ mod tests {
         let got = time_average(&t, &p, 0.05, 0.15).unwrap();
         // interpolant: on [0, 0.1] p = 0.1 t, on [0.1, 0.2] p = 0.01 + 0.3 (t - 0.1)
         let exact_interp = (0.5 * 0.1 * (0.01 - 0.0025) + 0.01 * 0.05 + 0.5 * 0.3 * 0.0025) / 0.1;
-        assert!((got - exact_interp).abs() < 1e-14, "{got} vs {exact_interp}");
+        assert!(
+            (got - exact_interp).abs() < 1e-14,
+            "{got} vs {exact_interp}"
+        );
     }
 
     #[test]

@@ -47,8 +47,7 @@ pub fn run(a: RelaxArgs) -> anyhow::Result<()> {
                 rep.time, rep.pressure.iterations, rep.max_speed
             ));
         }
-    })
-    .with_context(|| format!("relaxation of {} failed", a.case.display()))?;
+    });
     bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
     let summary = outcome.summary(&case, wall);
@@ -99,5 +98,13 @@ pub fn run(a: RelaxArgs) -> anyhow::Result<()> {
         summary.measures
     );
     println!("  wrote {} and {}", h5.display(), json.display());
+    if let Some(e) = &outcome.error {
+        bail!(
+            "relaxation of {} stopped at t = {:.4} s: {e} (the history up to it is in {})",
+            a.case.display(),
+            outcome.sim.time,
+            h5.display()
+        );
+    }
     Ok(())
 }
