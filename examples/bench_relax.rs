@@ -12,7 +12,10 @@ use std::time::Instant;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
-    let path = args.get(1).map(String::as_str).unwrap_or("cases/still_water_x4.toml");
+    let path = args
+        .get(1)
+        .map(String::as_str)
+        .unwrap_or("cases/still_water_x4.toml");
     let steps: u64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(300);
     let warmup: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(50);
     let (case, _) = Case::load(std::path::Path::new(path))?;
@@ -36,10 +39,20 @@ fn main() -> anyhow::Result<()> {
     let t = &sim.times;
     let total = t.total().as_secs_f64();
     let pct = |d: std::time::Duration| 100.0 * d.as_secs_f64() / total;
-    println!("case {path}: {} fluid, {} active walls, {} unknowns, {} threads", r.fluid, r.active_walls, r.unknowns, rayon::current_num_threads());
+    println!(
+        "case {path}: {} fluid, {} active walls, {} unknowns, {} threads",
+        r.fluid,
+        r.active_walls,
+        r.unknowns,
+        rayon::current_num_threads()
+    );
     println!("{steps} steps in {wall:.2} s: {:.3e} particle-steps/s (fluid + active walls), {:.3e} fluid particle-steps/s, {:.1} ms/step",
         (sim.unknown_steps - u0) as f64 / wall, (sim.fluid_steps - f0) as f64 / wall, 1e3 * wall / steps as f64);
-    println!("CG iterations per step: mean {:.1}, max {}", iters.iter().sum::<usize>() as f64 / iters.len() as f64, iters.iter().max().unwrap());
+    println!(
+        "CG iterations per step: mean {:.1}, max {}",
+        iters.iter().sum::<usize>() as f64 / iters.len() as f64,
+        iters.iter().max().unwrap()
+    );
     println!("split: neighbours {:.1} %, pairs {:.1} %, assembly {:.1} %, solve {:.1} %, update {:.1} %; rebuilds {}",
         pct(t.neighbours), pct(t.pairs), pct(t.assembly), pct(t.solve), pct(t.update), sim.rebuilds());
     Ok(())

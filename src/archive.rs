@@ -120,7 +120,8 @@ impl ArchiveWriter {
             path: p,
             steps: 0,
         };
-        w.write_header(format, dimension, case_text, prov).map_err(w.err())?;
+        w.write_header(format, dimension, case_text, prov)
+            .map_err(w.err())?;
         Ok(w)
     }
 
@@ -133,10 +134,14 @@ impl ArchiveWriter {
     ) -> hdf5::Result<()> {
         let f = &self.file;
         str_attr(f, "format", format)?;
-        f.new_attr::<i64>().create("format_version")?.write_scalar(&FORMAT_VERSION)?;
+        f.new_attr::<i64>()
+            .create("format_version")?
+            .write_scalar(&FORMAT_VERSION)?;
         str_attr(f, "fvp_version", env!("CARGO_PKG_VERSION"))?;
         str_attr(f, "created", &now_iso8601())?;
-        f.new_attr::<i64>().create("dimension")?.write_scalar(&i64::from(dimension))?;
+        f.new_attr::<i64>()
+            .create("dimension")?
+            .write_scalar(&i64::from(dimension))?;
         str_attr(f, "unit_system", "SI")?;
         let case = f.create_group("case")?;
         case.new_dataset::<VarLenUnicode>()
@@ -144,10 +149,16 @@ impl ArchiveWriter {
             .write_scalar(&vstr(case_text))?;
         str_attr(&case, "sha256", &sha256_hex(case_text.as_bytes()))?;
         let pv = f.create_group("provenance")?;
-        str_attr(&pv, "git_commit", option_env!("FVP_GIT_COMMIT").unwrap_or("unknown"))?;
+        str_attr(
+            &pv,
+            "git_commit",
+            option_env!("FVP_GIT_COMMIT").unwrap_or("unknown"),
+        )?;
         let host = std::fs::read_to_string("/etc/hostname").unwrap_or_default();
         str_attr(&pv, "host", host.trim())?;
-        pv.new_attr::<i64>().create("threads")?.write_scalar(&(prov.threads as i64))?;
+        pv.new_attr::<i64>()
+            .create("threads")?
+            .write_scalar(&(prov.threads as i64))?;
         str_attr(&pv, "command_line", &prov.command_line)?;
         let (pf, ph) = prov.parent.clone().unwrap_or_default();
         str_attr(&pv, "parent_file", &pf)?;
@@ -185,8 +196,12 @@ impl ArchiveWriter {
         let tmp = format!("incomplete_{name}");
         let res = (|| -> hdf5::Result<()> {
             let g = self.file.create_group(&tmp)?;
-            g.new_attr::<f64>().create("TimeValue")?.write_scalar(&time)?;
-            g.new_attr::<i64>().create("step")?.write_scalar(&(step as i64))?;
+            g.new_attr::<f64>()
+                .create("TimeValue")?
+                .write_scalar(&time)?;
+            g.new_attr::<i64>()
+                .create("step")?
+                .write_scalar(&(step as i64))?;
             g.new_attr::<f64>().create("dt")?.write_scalar(&dt)?;
             write_particles(&g, p, &sel, true)?;
             self.file.relink(&tmp, &name)?;
@@ -229,10 +244,17 @@ impl ArchiveWriter {
 }
 
 fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
-    loc.new_attr::<VarLenUnicode>().create(name)?.write_scalar(&vstr(value))
+    loc.new_attr::<VarLenUnicode>()
+        .create(name)?
+        .write_scalar(&vstr(value))
 }
 
-fn write_particles(g: &hdf5::Group, p: &Particles, sel: &[usize], dynamic: bool) -> hdf5::Result<()> {
+fn write_particles(
+    g: &hdf5::Group,
+    p: &Particles,
+    sel: &[usize],
+    dynamic: bool,
+) -> hdf5::Result<()> {
     let n = sel.len();
     let chunk = n.clamp(1, CHUNK);
     let f64_ds = |name: &str, unit: &str, v: Vec<f64>| -> hdf5::Result<()> {
@@ -256,7 +278,11 @@ fn write_particles(g: &hdf5::Group, p: &Particles, sel: &[usize], dynamic: bool)
                 sel.iter().map(|&i| p.vel[i][k]).collect(),
             )?;
         }
-        f64_ds("pressure", "Pa", sel.iter().map(|&i| p.pressure[i]).collect())?;
+        f64_ds(
+            "pressure",
+            "Pa",
+            sel.iter().map(|&i| p.pressure[i]).collect(),
+        )?;
     }
     let ids: Vec<i64> = sel.iter().map(|&i| i64::from(p.id[i])).collect();
     let ds = g
@@ -276,11 +302,7 @@ fn write_particles(g: &hdf5::Group, p: &Particles, sel: &[usize], dynamic: bool)
         .deflate(1)
         .create("kind")?;
     str_attr(&ds, "units", "1")?;
-    str_attr(
-        &ds,
-        "meaning",
-        "0 fluid, 1 wall, 2 gate, 3 obstacle",
-    )
+    str_attr(&ds, "meaning", "0 fluid, 1 wall, 2 gate, 3 obstacle")
 }
 
 /// What an archive holds, read back.
@@ -297,7 +319,11 @@ pub struct ArchiveContents {
 }
 
 fn read_str_attr(loc: &hdf5::Location, name: &str) -> hdf5::Result<String> {
-    Ok(loc.attr(name)?.read_scalar::<VarLenUnicode>()?.as_str().to_string())
+    Ok(loc
+        .attr(name)?
+        .read_scalar::<VarLenUnicode>()?
+        .as_str()
+        .to_string())
 }
 
 /// Opens an archive and lists what it holds.
@@ -312,7 +338,10 @@ pub fn inspect(path: &Path) -> Result<ArchiveContents, ArchiveError> {
         path: ps.clone(),
         message: "no `format` attribute at the root: not an fvp archive".into(),
     })?;
-    let dimension = f.attr("dimension").and_then(|a| a.read_scalar::<i64>()).map_err(e)?;
+    let dimension = f
+        .attr("dimension")
+        .and_then(|a| a.read_scalar::<i64>())
+        .map_err(e)?;
     let case = f.group("case").map_err(e)?;
     let case_text = case
         .dataset("text")
@@ -324,14 +353,27 @@ pub fn inspect(path: &Path) -> Result<ArchiveContents, ArchiveError> {
     let mut steps = Vec::new();
     let mut k = 0;
     while let Ok(g) = f.group(&format!("Step#{k}")) {
-        let t = g.attr("TimeValue").and_then(|a| a.read_scalar::<f64>()).map_err(e)?;
-        let s = g.attr("step").and_then(|a| a.read_scalar::<i64>()).map_err(e)?;
+        let t = g
+            .attr("TimeValue")
+            .and_then(|a| a.read_scalar::<f64>())
+            .map_err(e)?;
+        let s = g
+            .attr("step")
+            .and_then(|a| a.read_scalar::<i64>())
+            .map_err(e)?;
         let n = g.dataset("x").map(|d| d.size()).map_err(e)?;
         steps.push((t, s, n));
         k += 1;
     }
-    let static_particles = f.group("static").and_then(|g| g.dataset("x")).map(|d| d.size()).unwrap_or(0);
-    let series = f.group("series").and_then(|g| g.member_names()).unwrap_or_default();
+    let static_particles = f
+        .group("static")
+        .and_then(|g| g.dataset("x"))
+        .map(|d| d.size())
+        .unwrap_or(0);
+    let series = f
+        .group("series")
+        .and_then(|g| g.member_names())
+        .unwrap_or_default();
     Ok(ArchiveContents {
         format,
         dimension,
@@ -352,19 +394,39 @@ pub fn read_particles(path: &Path, step: usize) -> Result<Particles, ArchiveErro
     };
     let f = hdf5::File::open(path).map_err(e)?;
     let mut p = Particles::default();
-    for (gname, dynamic) in [("static".to_string(), false), (format!("Step#{step}"), true)] {
+    for (gname, dynamic) in [
+        ("static".to_string(), false),
+        (format!("Step#{step}"), true),
+    ] {
         let g = f.group(&gname).map_err(e)?;
         let col = |name: &str| g.dataset(name).and_then(|d| d.read_raw::<f64>());
-        let (x, y, z) = (col("x").map_err(e)?, col("y").map_err(e)?, col("z").map_err(e)?);
-        let id = g.dataset("id").and_then(|d| d.read_raw::<i64>()).map_err(e)?;
-        let kind = g.dataset("kind").and_then(|d| d.read_raw::<i32>()).map_err(e)?;
+        let (x, y, z) = (
+            col("x").map_err(e)?,
+            col("y").map_err(e)?,
+            col("z").map_err(e)?,
+        );
+        let id = g
+            .dataset("id")
+            .and_then(|d| d.read_raw::<i64>())
+            .map_err(e)?;
+        let kind = g
+            .dataset("kind")
+            .and_then(|d| d.read_raw::<i32>())
+            .map_err(e)?;
         let (vel, pr) = if dynamic {
             (
-                [col("velocity_0").map_err(e)?, col("velocity_1").map_err(e)?, col("velocity_2").map_err(e)?],
+                [
+                    col("velocity_0").map_err(e)?,
+                    col("velocity_1").map_err(e)?,
+                    col("velocity_2").map_err(e)?,
+                ],
                 col("pressure").map_err(e)?,
             )
         } else {
-            ([vec![0.0; x.len()], vec![0.0; x.len()], vec![0.0; x.len()]], vec![0.0; x.len()])
+            (
+                [vec![0.0; x.len()], vec![0.0; x.len()], vec![0.0; x.len()]],
+                vec![0.0; x.len()],
+            )
         };
         for i in 0..x.len() {
             let k = Kind::from_code(kind[i] as u8).ok_or_else(|| ArchiveError::Format {

@@ -445,7 +445,11 @@ impl Case {
             if v.is_finite() && v >= lo && v <= hi {
                 Ok(())
             } else {
-                Err(bad(key, format!("{v}"), &format!("must lie in [{lo}, {hi}]")))
+                Err(bad(
+                    key,
+                    format!("{v}"),
+                    &format!("must lie in [{lo}, {hi}]"),
+                ))
             }
         };
         if self.name.trim().is_empty()
@@ -522,13 +526,21 @@ impl Case {
         for (kind, list) in [("water", &self.water), ("obstacle", &self.obstacles)] {
             for (k, b) in list.iter().enumerate() {
                 let y = b.y_m.unwrap_or([0.0, depth]);
-                for (ax, r, l) in [("x_m", b.x_m, lim[0]), ("y_m", y, lim[1]), ("z_m", b.z_m, lim[2])] {
+                for (ax, r, l) in [
+                    ("x_m", b.x_m, lim[0]),
+                    ("y_m", y, lim[1]),
+                    ("z_m", b.z_m, lim[2]),
+                ] {
                     if self.dimension == Dimension::Two && ax == "y_m" {
                         continue;
                     }
                     let key = format!("{kind}[{k}].{ax}");
                     if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
-                        return Err(bad(&key, format!("{r:?}"), "must be [min, max] with min < max"));
+                        return Err(bad(
+                            &key,
+                            format!("{r:?}"),
+                            "must be [min, max] with min < max",
+                        ));
                     }
                     if r[0] < -1e-12 || r[1] > l + 1e-12 {
                         return Err(bad(
@@ -538,7 +550,11 @@ impl Case {
                         ));
                     }
                     if r[1] - r[0] < 0.5 * d {
-                        return Err(bad(&key, format!("{r:?}"), "is thinner than half a particle spacing"));
+                        return Err(bad(
+                            &key,
+                            format!("{r:?}"),
+                            "is thinner than half a particle spacing",
+                        ));
                     }
                 }
             }
@@ -571,7 +587,12 @@ impl Case {
                 "must not exceed time.dt_max_s",
             ));
         }
-        in_range("method.density_correction", self.method.density_correction, 0.0, 10.0)?;
+        in_range(
+            "method.density_correction",
+            self.method.density_correction,
+            0.0,
+            10.0,
+        )?;
         in_range(
             "method.collision_distance_over_spacing",
             self.method.collision_distance_over_spacing,
@@ -589,10 +610,19 @@ impl Case {
             positive("solver.max_speed_mps", v)?;
         }
         if self.solver.max_iterations == 0 {
-            return Err(bad("solver.max_iterations", "0".into(), "must be at least 1"));
+            return Err(bad(
+                "solver.max_iterations",
+                "0".into(),
+                "must be at least 1",
+            ));
         }
         positive("relax.end_time_s", self.relax.end_time_s)?;
-        in_range("relax.min_time_s", self.relax.min_time_s, 0.0, self.relax.end_time_s)?;
+        in_range(
+            "relax.min_time_s",
+            self.relax.min_time_s,
+            0.0,
+            self.relax.end_time_s,
+        )?;
         positive("relax.window_s", self.relax.window_s)?;
         positive("relax.kinetic_energy_jpkg", self.relax.kinetic_energy_jpkg)?;
         positive("relax.pressure_change_rel", self.relax.pressure_change_rel)?;

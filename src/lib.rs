@@ -1,11 +1,14 @@
 //! fvp: the particle method with finite-volume techniques of Hibi, Yabushita & Tsutsui for incompressible
 //! free-surface flow, and the measurement statistics used to validate it.
 pub mod analysis;
+pub mod appendable;
 pub mod archive;
 pub mod case;
 pub mod method;
 pub mod neighbours;
+pub mod probes;
 pub mod relax;
 pub mod scene;
 pub mod sim;
 pub mod solver;
+pub mod xdmf;

@@ -6,7 +6,11 @@ mod commands;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "fvp", version, about = "Particle method with finite-volume techniques for violent free-surface flows")]
+#[command(
+    name = "fvp",
+    version,
+    about = "Particle method with finite-volume techniques for violent free-surface flows"
+)]
 struct Cli {
     /// Worker threads for the parallel parts (default: all cores).
     #[arg(long, global = true)]
@@ -23,12 +27,17 @@ enum Command {
     Gum(commands::gum::GumArgs),
     /// Student-t confidence interval (eq. 10 of Hibi et al.) of per-trial values.
     Ci(commands::ci::CiArgs),
+    /// What an fvp HDF5 file holds: format, case, provenance, snapshots, probes, series.
+    Inspect(commands::inspect::InspectArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     if let Some(n) = cli.threads {
-        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n).build_global() {
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+        {
             eprintln!("error: cannot set up {n} worker threads: {e}");
             std::process::exit(2);
         }
@@ -37,6 +46,7 @@ fn main() {
         Command::Relax(a) => commands::relax::run(a),
         Command::Gum(a) => commands::gum::run(a),
         Command::Ci(a) => commands::ci::run(a),
+        Command::Inspect(a) => commands::inspect::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -226,13 +226,7 @@ pub fn divergence(
 /// Gradient G_i(p) = sum_j [p_i + lambda_ij (p_j - p_i)] n_ij dS_ij with lambda = R / r_ij (eq. 6), clamped at
 /// 1 when `clamp_lambda` (METHOD.md section 3). The surface integral of p n; divide by V for the mean.
 #[inline]
-pub fn gradient(
-    g: &Geometry,
-    pairs: &[Pair],
-    pi: f64,
-    p: &[f64],
-    clamp_lambda: bool,
-) -> [f64; 3] {
+pub fn gradient(g: &Geometry, pairs: &[Pair], pi: f64, p: &[f64], clamp_lambda: bool) -> [f64; 3] {
     let mut s = [0.0; 3];
     for q in pairs {
         let mut lambda = g.radius / q.r;
@@ -304,7 +298,10 @@ mod tests {
         ];
         for (dim, angle, want) in cases {
             let a = reference_alpha(dim, 3.1, angle);
-            assert!((a - want).abs() < 5e-5, "{dim:?} {angle:?}: alpha = {a}, want {want}");
+            assert!(
+                (a - want).abs() < 5e-5,
+                "{dim:?} {angle:?}: alpha = {a}, want {want}"
+            );
         }
     }
 
@@ -315,7 +312,11 @@ mod tests {
             let (_, pairs) = lattice_pairs(&g);
             assert_eq!(pairs.len(), count, "{dim:?}");
             let s = coverage(&pairs);
-            assert!((s / g.area - 1.0).abs() < 1e-12, "{dim:?}: S/A = {}", s / g.area);
+            assert!(
+                (s / g.area - 1.0).abs() < 1e-12,
+                "{dim:?}: S/A = {}",
+                s / g.area
+            );
             let sv = coverage_vector(&pairs);
             assert!(sv.iter().all(|c| c.abs() < 1e-12 * g.area), "{sv:?}");
             assert!(free_surface_term(&g, s).abs() < 1e-9 * g.area / g.radius);
@@ -342,7 +343,11 @@ mod tests {
             let gr = gradient(&g, &pairs, p[0], &p, false);
             for d in 0..3 {
                 let got = gr[d] / g.volume;
-                assert!((got - k[d]).abs() < 1e-9, "{dim:?} component {d}: {got} vs {}", k[d]);
+                assert!(
+                    (got - k[d]).abs() < 1e-9,
+                    "{dim:?} component {d}: {got} vs {}",
+                    k[d]
+                );
             }
             // Laplacian of a linear field vanishes (full coverage: no free-surface term).
             let l = laplacian(&g, LaplacianForm::Paper, &pairs, p[0], &p, true);
@@ -363,10 +368,15 @@ mod tests {
             let c_formula: f64 =
                 pairs.iter().map(|q| q.r * q.ds).sum::<f64>() / (2.0 * g.radius * g.area);
             assert!((paper - c_want).abs() < 1e-3, "{dim:?}: c = {paper}");
-            assert!((c_formula - c_want).abs() < 1e-3, "{dim:?}: formula c = {c_formula}");
-            let corrected =
-                laplacian(&g, LaplacianForm::Corrected, &pairs, 0.0, &p, true) / exact;
-            assert!((corrected - 1.0).abs() < 1e-9, "{dim:?}: corrected ratio {corrected}");
+            assert!(
+                (c_formula - c_want).abs() < 1e-3,
+                "{dim:?}: formula c = {c_formula}"
+            );
+            let corrected = laplacian(&g, LaplacianForm::Corrected, &pairs, 0.0, &p, true) / exact;
+            assert!(
+                (corrected - 1.0).abs() < 1e-9,
+                "{dim:?}: corrected ratio {corrected}"
+            );
         }
     }
 

@@ -141,7 +141,9 @@ impl NeighbourSearch {
                                 continue;
                             }
                             let y = &p.pos[j];
-                            let r2 = (y[0] - x[0]).powi(2) + (y[1] - x[1]).powi(2) + (y[2] - x[2]).powi(2);
+                            let r2 = (y[0] - x[0]).powi(2)
+                                + (y[1] - x[1]).powi(2)
+                                + (y[2] - x[2]).powi(2);
                             if r2 < reach2 {
                                 f(j);
                             }
@@ -231,7 +233,9 @@ mod tests {
         let mut p = Particles::default();
         let mut s = 12345u64;
         let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         for _ in 0..400 {

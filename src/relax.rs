@@ -41,7 +41,11 @@ pub fn hydrostatic_fit(sim: &Simulation, depth: f64) -> Hydrostatic {
         }
     }
     let var = n * szz - sz * sz;
-    let b = if var > 0.0 { (n * szp - sz * sp) / var } else { 0.0 };
+    let b = if var > 0.0 {
+        (n * szp - sz * sp) / var
+    } else {
+        0.0
+    };
     let a = (sp - b * sz) / n.max(1.0);
     let mut ss = 0.0;
     for i in 0..p.len() {
@@ -119,13 +123,21 @@ pub fn relax(case: &Case, mut on_step: impl FnMut(&StepReport, &Simulation)) -> 
     let centre = {
         let b = &case.water[0];
         let y = b.y_m.unwrap_or([0.0, case.depth()]);
-        [0.5 * (b.x_m[0] + b.x_m[1]), if case.dimension == crate::case::Dimension::Three { 0.5 * (y[0] + y[1]) } else { 0.0 }]
+        [
+            0.5 * (b.x_m[0] + b.x_m[1]),
+            if case.dimension == crate::case::Dimension::Three {
+                0.5 * (y[0] + y[1])
+            } else {
+                0.0
+            },
+        ]
     };
     let mut sim = Simulation::new(Params::from_case(case), scene);
     let spec = &case.relax;
     let mut history: Vec<RelaxSample> = Vec::new();
     let mut first_step = None;
-    let kg = (sim.scene.particles.fluid_count() as f64) * sim.params.rho * sim.params.geometry.volume;
+    let kg =
+        (sim.scene.particles.fluid_count() as f64) * sim.params.rho * sim.params.geometry.volume;
     let mut error = None;
     let (settled, stop_reason) = loop {
         let rep = match sim.step() {
@@ -163,11 +175,18 @@ pub fn relax(case: &Case, mut on_step: impl FnMut(&StepReport, &Simulation)) -> 
         on_step(&rep, &sim);
         if sim.time >= spec.min_time_s {
             let since = sim.time - spec.window_s;
-            let window: Vec<&RelaxSample> = history.iter().filter(|s| s.report_time_s >= since).collect();
-            let ke = window.iter().map(|s| s.kinetic_energy_j).fold(0.0, f64::max) / kg;
-            let (lo, hi) = window
+            let window: Vec<&RelaxSample> = history
                 .iter()
-                .fold((f64::MAX, f64::MIN), |(a, b), s| (a.min(s.fit_bottom_pa), b.max(s.fit_bottom_pa)));
+                .filter(|s| s.report_time_s >= since)
+                .collect();
+            let ke = window
+                .iter()
+                .map(|s| s.kinetic_energy_j)
+                .fold(0.0, f64::max)
+                / kg;
+            let (lo, hi) = window.iter().fold((f64::MAX, f64::MIN), |(a, b), s| {
+                (a.min(s.fit_bottom_pa), b.max(s.fit_bottom_pa))
+            });
             let dp = (hi - lo) / fit.fit_bottom_pa.abs().max(1e-300);
             if ke <= spec.kinetic_energy_jpkg && dp <= spec.pressure_change_rel {
                 break (
@@ -326,7 +345,11 @@ impl RelaxOutcome {
                 max_iterations: its.iter().copied().max().unwrap_or(0),
                 max_residual: self.history.iter().map(|s| s.residual).fold(0.0, f64::max),
             },
-            mean_active_walls: self.history.iter().map(|s| s.active_walls as f64).sum::<f64>()
+            mean_active_walls: self
+                .history
+                .iter()
+                .map(|s| s.active_walls as f64)
+                .sum::<f64>()
                 / self.history.len().max(1) as f64,
             time_split: TimeSplit::of(&sim.times),
             neighbour_rebuilds: sim.rebuilds(),

@@ -161,7 +161,8 @@ impl Scene {
             for &j in &ys {
                 for k in -layers..k_top {
                     let x = [centre(i), y_of(j), centre(k)];
-                    let inner = i >= 0 && i < nx && k >= 0 && k < nz && (!three || (j >= 0 && j < ny));
+                    let inner =
+                        i >= 0 && i < nx && k >= 0 && k < nz && (!three || (j >= 0 && j < ny));
                     if !inner {
                         p.push(x, Kind::Wall);
                     } else if in_gate(i, k) {
@@ -192,7 +193,11 @@ impl Scene {
         let l = self.wall_layers as f64 * d;
         let lo = [
             -l - margin,
-            if self.dim == Dimension::Three { -l - margin } else { -margin },
+            if self.dim == Dimension::Three {
+                -l - margin
+            } else {
+                -margin
+            },
             -l - margin,
         ];
         let top = if self.closed {

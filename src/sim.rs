@@ -3,7 +3,9 @@
 //! (eq. 6) solved by PCG -> pressure-gradient corrector -> advection — with the checks that stop a run
 //! cleanly (non-finite values, a solver that does not converge) and the per-step diagnostics.
 
-use crate::case::{Case, LaplacianForm, MethodOptions, SolverOptions, TimePolicy, TimeSpec, ViscosityScheme};
+use crate::case::{
+    Case, LaplacianForm, MethodOptions, SolverOptions, TimePolicy, TimeSpec, ViscosityScheme,
+};
 use crate::method::{self, Geometry, Pair};
 use crate::neighbours::{split_rows, NeighbourSearch};
 use crate::scene::{Kind, Scene};
@@ -147,6 +149,8 @@ pub struct Simulation {
     pub gate_velocity: [f64; 3],
     /// Fluid speed above which the run is declared unstable, m/s.
     pub speed_limit: f64,
+    /// Storage of the pressure matrix, reused between steps.
+    matrix: SymMatrix,
 }
 
 const NONE: u32 = u32::MAX;
@@ -161,6 +165,7 @@ impl Simulation {
             .unwrap_or_else(|| 2.0 * (2.0 * params.g.max(1.0) * (hi[2] - lo[2])).sqrt());
         Simulation {
             speed_limit,
+            matrix: SymMatrix::default(),
             params,
             scene,
             time: 0.0,
@@ -199,7 +204,11 @@ impl Simulation {
                     .map(|(v, _)| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
                     .reduce(|| 0.0, f64::max);
                 let d = self.params.geometry.spacing;
-                let dt = if vmax > 0.0 { t.courant * d / vmax } else { t.dt_max_s };
+                let dt = if vmax > 0.0 {
+                    t.courant * d / vmax
+                } else {
+                    t.dt_max_s
+                };
                 dt.clamp(t.dt_min_s, t.dt_max_s)
             }
         }
@@ -287,10 +296,16 @@ impl Simulation {
             .into_par_iter()
             .map(|r| {
                 let i = rows[r] as usize;
-                kind[i].is_fluid() || self.row_pairs(r).iter().any(|q| kind[q.j as usize].is_fluid())
+                kind[i].is_fluid()
+                    || self
+                        .row_pairs(r)
+                        .iter()
+                        .any(|q| kind[q.j as usize].is_fluid())
             })
             .collect();
-        let unknown_rows: Vec<u32> = (0..rows.len() as u32).filter(|&r| is_unknown[r as usize]).collect();
+        let unknown_rows: Vec<u32> = (0..rows.len() as u32)
+            .filter(|&r| is_unknown[r as usize])
+            .collect();
         self.unknown_of.clear();
         self.unknown_of.resize(n, NONE);
         for (u, &r) in unknown_rows.iter().enumerate() {
@@ -317,28 +332,36 @@ impl Simulation {
         match scheme {
             ViscosityScheme::Off => {}
             ViscosityScheme::Explicit => self.explicit_viscosity(dt, &mut vstar),
-            ViscosityScheme::Implicit => viscosity_iterations = self.implicit_viscosity(dt, &mut vstar)?,
+            ViscosityScheme::Implicit => {
+                viscosity_iterations = self.implicit_viscosity(dt, &mut vstar)?
+            }
         }
 
         // 2. Pressure: -L(p) = -(rho/dt) D(v*) for fluid and active walls (eq. 6, METHOD.md section 4).
         let form = self.params.method.laplacian;
         let gamma = self.params.method.density_correction;
         let unknown_of = &self.unknown_of;
-        let mut a = SymMatrix {
-            diag: vec![0.0; nu_count],
-            start: vec![0; nu_count + 1],
-            ..Default::default()
-        };
-        for (u, &r) in unknown_rows.iter().enumerate() {
-            let c = self
-                .row_pairs(r as usize)
-                .iter()
-                .filter(|q| unknown_of[q.j as usize] != NONE)
-                .count();
-            a.start[u + 1] = a.start[u] + c;
+        // The matrix's storage is reused from step to step (it is the largest allocation of the step).
+        let mut a = std::mem::take(&mut self.matrix);
+        let counts: Vec<usize> = unknown_rows
+            .par_iter()
+            .map(|&r| {
+                self.row_pairs(r as usize)
+                    .iter()
+                    .filter(|q| unknown_of[q.j as usize] != NONE)
+                    .count()
+            })
+            .collect();
+        a.start.clear();
+        a.start.reserve(nu_count + 1);
+        a.start.push(0);
+        for c in &counts {
+            a.start.push(a.start.last().copied().unwrap_or(0) + c);
         }
-        a.col = vec![0; a.start[nu_count]];
-        a.val = vec![0.0; a.start[nu_count]];
+        let nnz = a.start[nu_count];
+        a.diag.resize(nu_count, 0.0);
+        a.col.resize(nnz, 0);
+        a.val.resize(nnz, 0.0);
         let mut rhs = vec![0.0; nu_count];
         {
             let cols = split_rows(&mut a.col, &a.start);
@@ -368,15 +391,19 @@ impl Simulation {
                     if fluid {
                         let s = method::coverage(pairs);
                         diag += method::free_surface_term(&g, s);
-                        source = rho / dt * method::divergence(&g, pairs, &vstar[i], &vstar, |_| true);
+                        source =
+                            rho / dt * method::divergence(&g, pairs, &vstar[i], &vstar, |_| true);
                         if gamma > 0.0 {
                             // Density term: compressed particles (S_i > A) get a larger pressure.
-                            source -= gamma * rho / (dt * dt) * g.volume * (s / g.area - 1.0).max(0.0);
+                            source -=
+                                gamma * rho / (dt * dt) * g.volume * (s / g.area - 1.0).max(0.0);
                         }
                     } else {
                         // Wall rows see only the fluid's motion: rigid wall-wall motion carries no volume change.
                         source = rho / dt
-                            * method::divergence(&g, pairs, &vstar[i], &vstar, |j| kind[j].is_fluid());
+                            * method::divergence(&g, pairs, &vstar[i], &vstar, |j| {
+                                kind[j].is_fluid()
+                            });
                     }
                     *d = diag;
                     *b = -source;
@@ -387,7 +414,14 @@ impl Simulation {
             .iter()
             .map(|&r| self.scene.particles.pressure[rows[r as usize] as usize])
             .collect();
-        let stats = solver::pcg(&a, &rhs, &mut x, self.params.solver.tolerance, self.params.solver.max_iterations);
+        let stats = solver::pcg(
+            &a,
+            &rhs,
+            &mut x,
+            self.params.solver.tolerance,
+            self.params.solver.max_iterations,
+        );
+        self.matrix = a;
         let t4 = Instant::now();
         if !stats.converged {
             return Err(SimError::SolverFailed {
@@ -418,7 +452,13 @@ impl Simulation {
         let mut vel = vstar;
         vel.par_iter_mut().enumerate().for_each(|(i, v)| {
             if kind[i].is_fluid() {
-                let gr = method::gradient(&g, self.row_pairs(row_of[i] as usize), pressure[i], &pressure, clamp);
+                let gr = method::gradient(
+                    &g,
+                    self.row_pairs(row_of[i] as usize),
+                    pressure[i],
+                    &pressure,
+                    clamp,
+                );
                 for k in 0..3 {
                     v[k] -= fac * gr[k];
                 }
@@ -427,7 +467,10 @@ impl Simulation {
         if self.params.method.collision {
             self.collide(&mut vel);
         }
-        if vel.iter().any(|v| !(v[0].is_finite() && v[1].is_finite() && v[2].is_finite())) {
+        if vel
+            .iter()
+            .any(|v| !(v[0].is_finite() && v[1].is_finite() && v[2].is_finite()))
+        {
             return Err(SimError::NonFinite {
                 what: "velocity",
                 step: self.steps,
@@ -460,9 +503,16 @@ impl Simulation {
             .map(|i| {
                 let v = &p.vel[i];
                 let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-                (0.5 * m * v2, v2.sqrt(), usize::from(!scene.in_tank(&p.pos[i])))
+                (
+                    0.5 * m * v2,
+                    v2.sqrt(),
+                    usize::from(!scene.in_tank(&p.pos[i])),
+                )
             })
-            .reduce(|| (0.0, 0.0, 0), |a, b| (a.0 + b.0, a.1.max(b.1), a.2 + b.2));
+            .reduce(
+                || (0.0, 0.0, 0),
+                |a, b| (a.0 + b.0, a.1.max(b.1), a.2 + b.2),
+            );
         if vmax > self.speed_limit {
             return Err(SimError::Unstable {
                 step: self.steps,
@@ -550,7 +600,11 @@ impl Simulation {
                     a.col.push(fidx[j]);
                     a.val.push(-w);
                 } else {
-                    let vj = if kind[j] == Kind::Gate { self.gate_velocity } else { [0.0; 3] };
+                    let vj = if kind[j] == Kind::Gate {
+                        self.gate_velocity
+                    } else {
+                        [0.0; 3]
+                    };
                     for d in 0..3 {
                         wall_term[k][d] += w * vj[d];
                     }
@@ -560,9 +614,22 @@ impl Simulation {
         }
         let mut iters = 0;
         for d in 0..3 {
-            let b: Vec<f64> = fluid.iter().enumerate().map(|(k, &i)| vstar[i][d] + wall_term[k][d]).collect();
-            let mut x: Vec<f64> = fluid.iter().map(|&i| self.scene.particles.vel[i][d]).collect();
-            let st = solver::pcg(&a, &b, &mut x, self.params.solver.tolerance, self.params.solver.max_iterations);
+            let b: Vec<f64> = fluid
+                .iter()
+                .enumerate()
+                .map(|(k, &i)| vstar[i][d] + wall_term[k][d])
+                .collect();
+            let mut x: Vec<f64> = fluid
+                .iter()
+                .map(|&i| self.scene.particles.vel[i][d])
+                .collect();
+            let st = solver::pcg(
+                &a,
+                &b,
+                &mut x,
+                self.params.solver.tolerance,
+                self.params.solver.max_iterations,
+            );
             if !st.converged {
                 return Err(SimError::SolverFailed {
                     which: "viscosity",
@@ -617,5 +684,107 @@ impl Simulation {
     /// The Laplacian form in use (for reports).
     pub fn laplacian_form(&self) -> LaplacianForm {
         self.params.method.laplacian
+    }
+}
+
+impl Simulation {
+    /// The pressure matrix of the last step (rows: the unknowns in particle order).
+    pub fn pressure_matrix(&self) -> &SymMatrix {
+        &self.matrix
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::case::Case;
+
+    fn small_case(gate: bool) -> Case {
+        let mut text = String::from(
+            r#"
+name = "t"
+dimension = 3
+[particles]
+spacing_m = 0.05
+[tank]
+length_m = 0.5
+height_m = 0.3
+depth_m = 0.15
+[[water]]
+x_m = [0.0, 0.2]
+z_m = [0.0, 0.2]
+"#,
+        );
+        if gate {
+            text.push_str("[gate]\nx_m = 0.2\n");
+        }
+        Case::parse(&text, "test").unwrap()
+    }
+
+    #[test]
+    fn pressure_matrix_is_symmetric_and_cg_matches_a_direct_solve() {
+        for gate in [false, true] {
+            let case = small_case(gate);
+            let mut sim = Simulation::new(Params::from_case(&case), Scene::build(&case));
+            let rep = sim.step().unwrap();
+            let a = sim.pressure_matrix();
+            assert_eq!(a.n(), rep.unknowns);
+            assert!(rep.active_walls > 0);
+            assert_eq!(a.asymmetry(), 0.0, "the matrix must be exactly symmetric");
+            assert!(a.diag.iter().all(|&d| d > 0.0));
+            // Solve a right-hand side by CG and by a dense Cholesky factorisation.
+            let n = a.n();
+            let b: Vec<f64> = (0..n).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
+            let mut x = vec![0.0; n];
+            let st = solver::pcg(a, &b, &mut x, 1e-12, 10_000);
+            assert!(st.converged, "{st:?}");
+            let dense = a.to_sprs().to_dense();
+            let m = nalgebra::DMatrix::from_fn(n, n, |i, j| dense[[i, j]]);
+            let chol = m
+                .cholesky()
+                .expect("the pressure matrix is positive definite");
+            let want = chol.solve(&nalgebra::DVector::from_vec(b));
+            let err = (0..n).map(|i| (x[i] - want[i]).abs()).fold(0.0, f64::max);
+            assert!(
+                err <= 1e-8 * want.amax(),
+                "gate {gate}: max error {err}, scale {}",
+                want.amax()
+            );
+        }
+    }
+
+    #[test]
+    fn an_isolated_particle_gets_zero_pressure_and_falls_freely() {
+        let case = Case::parse(
+            r#"
+name = "drop"
+dimension = 2
+[particles]
+spacing_m = 0.02
+[tank]
+length_m = 0.4
+height_m = 0.6
+[[water]]
+x_m = [0.18, 0.2]
+z_m = [0.4, 0.42]
+"#,
+            "test",
+        )
+        .unwrap();
+        let mut sim = Simulation::new(Params::from_case(&case), Scene::build(&case));
+        assert_eq!(sim.scene.particles.fluid_count(), 1);
+        for _ in 0..100 {
+            let r = sim.step().unwrap();
+            assert_eq!(r.active_walls, 0);
+        }
+        let p = &sim.scene.particles;
+        let i = (0..p.len()).find(|&i| p.kind[i].is_fluid()).unwrap();
+        assert_eq!(p.pressure[i], 0.0);
+        // v = -g t after 100 steps of 1e-4 s (the free-surface term alone fixes p = 0).
+        assert!(
+            (p.vel[i][2] + 9.81 * 0.01).abs() < 1e-9,
+            "v = {:?}",
+            p.vel[i]
+        );
     }
 }

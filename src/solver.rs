@@ -130,8 +130,14 @@ pub fn pcg(a: &SymMatrix, b: &[f64], x: &mut [f64], tol: f64, max_iter: usize) -
         .collect();
     let mut r = vec![0.0; n];
     a.mul(x, &mut r);
-    r.par_iter_mut().zip(b.par_iter()).for_each(|(ri, bi)| *ri = bi - *ri);
-    let mut z: Vec<f64> = r.par_iter().zip(inv_d.par_iter()).map(|(a, b)| a * b).collect();
+    r.par_iter_mut()
+        .zip(b.par_iter())
+        .for_each(|(ri, bi)| *ri = bi - *ri);
+    let mut z: Vec<f64> = r
+        .par_iter()
+        .zip(inv_d.par_iter())
+        .map(|(a, b)| a * b)
+        .collect();
     let mut p = z.clone();
     let mut q = vec![0.0; n];
     let mut rz = dot(&r, &z);
@@ -150,7 +156,11 @@ pub fn pcg(a: &SymMatrix, b: &[f64], x: &mut [f64], tol: f64, max_iter: usize) -
             .par_chunks_mut(CHUNK)
             .zip(r.par_chunks_mut(CHUNK))
             .zip(z.par_chunks_mut(CHUNK))
-            .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)).zip(inv_d.par_chunks(CHUNK)))
+            .zip(
+                p.par_chunks(CHUNK)
+                    .zip(q.par_chunks(CHUNK))
+                    .zip(inv_d.par_chunks(CHUNK)),
+            )
             .map(|(((xs, rs), zs), ((ps, qs), ds))| {
                 let (mut rz, mut rr) = (0.0, 0.0);
                 for k in 0..xs.len() {
@@ -167,7 +177,9 @@ pub fn pcg(a: &SymMatrix, b: &[f64], x: &mut [f64], tol: f64, max_iter: usize) -
         rnorm = parts.iter().map(|v| v.1).sum::<f64>().sqrt();
         let beta = rz_new / rz;
         rz = rz_new;
-        p.par_iter_mut().zip(z.par_iter()).for_each(|(pi, zi)| *pi = zi + beta * *pi);
+        p.par_iter_mut()
+            .zip(z.par_iter())
+            .for_each(|(pi, zi)| *pi = zi + beta * *pi);
         it += 1;
     }
     SolveStats {

@@ -1,5 +1,6 @@
 //! End-to-end tests of fvp's stages, one submodule per concern (files under tests/integration/).
 mod integration {
     mod analysis;
+    mod archive_io;
     mod relax;
 }

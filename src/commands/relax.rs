@@ -20,7 +20,10 @@ pub struct RelaxArgs {
 
 pub fn run(a: RelaxArgs) -> anyhow::Result<()> {
     let (case, text) = Case::load(&a.case)?;
-    let dir = a.out.clone().unwrap_or_else(|| Path::new("runs").join(&case.name));
+    let dir = a
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(&case.name));
     let h5 = dir.join("relax.h5");
     if h5.exists() && !a.force {
         bail!(
@@ -28,14 +31,17 @@ pub fn run(a: RelaxArgs) -> anyhow::Result<()> {
             h5.display()
         );
     }
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create output folder {}", dir.display()))?;
+    std::fs::create_dir_all(&dir)
+        .with_context(|| format!("cannot create output folder {}", dir.display()))?;
 
     let start = Instant::now();
     let end = case.relax.end_time_s;
     let bar = ProgressBar::new((end * 1e4).round() as u64);
     bar.set_style(
-        ProgressStyle::with_template("relax {bar:30} t = {msg} [{elapsed_precise} < {eta_precise}]")
-            .expect("valid template"),
+        ProgressStyle::with_template(
+            "relax {bar:30} t = {msg} [{elapsed_precise} < {eta_precise}]",
+        )
+        .expect("valid template"),
     );
     let mut last = Instant::now();
     let outcome = fvp::relax::relax(&case, |rep, _sim| {
@@ -59,11 +65,16 @@ pub fn run(a: RelaxArgs) -> anyhow::Result<()> {
         let mut w = ArchiveWriter::create(&tmp, "fvp-relax", case.dimension.into(), &text, &prov)?;
         let p = &outcome.sim.scene.particles;
         w.write_static(p, false)?;
-        w.write_step(outcome.sim.time, outcome.sim.steps, case.time.dt_s, p, |k| {
-            k == fvp::scene::Kind::Fluid || k == fvp::scene::Kind::Gate
-        })?;
+        w.write_step(
+            outcome.sim.time,
+            outcome.sim.steps,
+            case.time.dt_s,
+            p,
+            |k| k == fvp::scene::Kind::Fluid || k == fvp::scene::Kind::Gate,
+        )?;
         let h = &outcome.history;
-        let col = |f: &dyn Fn(&fvp::relax::RelaxSample) -> f64| h.iter().map(f).collect::<Vec<f64>>();
+        let col =
+            |f: &dyn Fn(&fvp::relax::RelaxSample) -> f64| h.iter().map(f).collect::<Vec<f64>>();
         w.write_series(&[
             ("time", "s", col(&|s| s.report_time_s)),
             ("dt", "s", col(&|s| s.dt_s)),
@@ -72,11 +83,16 @@ pub fn run(a: RelaxArgs) -> anyhow::Result<()> {
             ("kinetic_energy", "J", col(&|s| s.kinetic_energy_j)),
             ("max_speed", "m/s", col(&|s| s.max_speed_mps)),
             ("fit_bottom_pressure", "Pa", col(&|s| s.fit_bottom_pa)),
-            ("bottom_particle_pressure", "Pa", col(&|s| s.bottom_particle_pa)),
+            (
+                "bottom_particle_pressure",
+                "Pa",
+                col(&|s| s.bottom_particle_pa),
+            ),
         ])?;
         w.root_attr("summary_json", &serde_json::to_string(&summary)?)?;
     }
-    std::fs::rename(&tmp, &h5).with_context(|| format!("cannot move {} to {}", tmp.display(), h5.display()))?;
+    std::fs::rename(&tmp, &h5)
+        .with_context(|| format!("cannot move {} to {}", tmp.display(), h5.display()))?;
     let json = dir.join("relax.json");
     std::fs::write(&json, serde_json::to_string_pretty(&summary)? + "\n")
         .with_context(|| format!("cannot write {}", json.display()))?;
@@ -94,7 +110,10 @@ pub fn run(a: RelaxArgs) -> anyhow::Result<()> {
     );
     println!(
         "  max speed {:.4} m/s, escaped {}, CG iterations mean {:.1} max {}; measures: {}",
-        summary.max_speed_mps, summary.escaped, summary.solver.mean_iterations, summary.solver.max_iterations,
+        summary.max_speed_mps,
+        summary.escaped,
+        summary.solver.mean_iterations,
+        summary.solver.max_iterations,
         summary.measures
     );
     println!("  wrote {} and {}", h5.display(), json.display());

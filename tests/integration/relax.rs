@@ -35,22 +35,45 @@ fn still_water_settles_to_hydrostatic_pressure() {
     let case = dir.path().join("small.toml");
     std::fs::write(&case, SMALL).unwrap();
     let out = dir.path().join("out");
-    let res = fvp().arg("relax").arg(&case).arg("-o").arg(&out).output().unwrap();
-    assert!(res.status.success(), "relax failed: {}", String::from_utf8_lossy(&res.stderr));
+    let res = fvp()
+        .arg("relax")
+        .arg(&case)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        res.status.success(),
+        "relax failed: {}",
+        String::from_utf8_lossy(&res.stderr)
+    );
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("relax.json")).unwrap()).unwrap();
     let h = &json["hydrostatic"];
     let expected = h["expected_bottom_pa"].as_f64().unwrap();
     // rho g h with h = 8 D = 0.3048 m.
-    assert!((expected - 1000.0 * 9.81 * 0.3048).abs() < 1e-6, "expected {expected}");
+    assert!(
+        (expected - 1000.0 * 9.81 * 0.3048).abs() < 1e-6,
+        "expected {expected}"
+    );
     let rel = h["rel_error"].as_f64().unwrap();
-    assert!(rel <= 0.02, "bottom pressure off by {:.2} % (> 2 %)", rel * 100.0);
+    assert!(
+        rel <= 0.02,
+        "bottom pressure off by {:.2} % (> 2 %)",
+        rel * 100.0
+    );
     let slope = h["slope_rel"].as_f64().unwrap();
     assert!((slope - 1.0).abs() <= 0.03, "slope {slope}");
     assert_eq!(json["particles"]["fluid"].as_u64(), Some(6 * 6 * 8));
     assert_eq!(json["escaped"].as_u64(), Some(0));
     assert!(json["max_speed_mps"].as_f64().unwrap() < 0.1);
-    for key in ["steps", "sim_time_s", "wall_time_s", "particle_steps_per_s", "settled"] {
+    for key in [
+        "steps",
+        "sim_time_s",
+        "wall_time_s",
+        "particle_steps_per_s",
+        "settled",
+    ] {
         assert!(!json[key].is_null(), "relax.json lacks {key}");
     }
     // The archive holds the settled layout with its pressures, and the case text as given.
@@ -63,9 +86,18 @@ fn still_water_settles_to_hydrostatic_pressure() {
     let fluid: Vec<usize> = (0..p.len()).filter(|&i| p.kind[i].is_fluid()).collect();
     let mean_p = fluid.iter().map(|&i| p.pressure[i]).sum::<f64>() / fluid.len() as f64;
     // Mean pressure of a hydrostatic column is about rho g h / 2.
-    assert!((mean_p / (expected / 2.0) - 1.0).abs() < 0.1, "mean pressure {mean_p}");
+    assert!(
+        (mean_p / (expected / 2.0) - 1.0).abs() < 0.1,
+        "mean pressure {mean_p}"
+    );
     // A second run without --force refuses to overwrite.
-    let again = fvp().arg("relax").arg(&case).arg("-o").arg(&out).output().unwrap();
+    let again = fvp()
+        .arg("relax")
+        .arg(&case)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
 }
@@ -74,24 +106,49 @@ fn still_water_settles_to_hydrostatic_pressure() {
 fn bad_case_files_name_the_problem() {
     let dir = tempfile::tempdir().unwrap();
     let cases = [
-        (SMALL.replace("spacing_m = 0.0381", "spacing_m = -0.0381"), "particles.spacing_m"),
-        (SMALL.replace("[tank]", "[tank]\nlenght_m = 1.0"), "lenght_m"),
+        (
+            SMALL.replace("spacing_m = 0.0381", "spacing_m = -0.0381"),
+            "particles.spacing_m",
+        ),
+        (
+            SMALL.replace("[tank]", "[tank]\nlenght_m = 1.0"),
+            "lenght_m",
+        ),
         (SMALL.replace("depth_m = 0.2286\n", ""), "tank.depth_m"),
-        (SMALL.replace("x_m = [0.0, 0.2286]", "x_m = [0.0, 2.0]"), "water[0].x_m"),
+        (
+            SMALL.replace("x_m = [0.0, 0.2286]", "x_m = [0.0, 2.0]"),
+            "water[0].x_m",
+        ),
         (SMALL.replace("dimension = 3", "dimension = 4"), "dimension"),
-        (SMALL.replace("[relax]", "[time]\ncourant = 9.0\n[relax]"), "time.courant"),
+        (
+            SMALL.replace("[relax]", "[time]\ncourant = 9.0\n[relax]"),
+            "time.courant",
+        ),
     ];
     for (k, (text, needle)) in cases.iter().enumerate() {
         let case = dir.path().join(format!("bad{k}.toml"));
         std::fs::write(&case, text).unwrap();
-        let res = fvp().arg("relax").arg(&case).arg("-o").arg(dir.path().join("o")).output().unwrap();
+        let res = fvp()
+            .arg("relax")
+            .arg(&case)
+            .arg("-o")
+            .arg(dir.path().join("o"))
+            .output()
+            .unwrap();
         assert!(!res.status.success(), "case {k} was accepted");
         let err = String::from_utf8_lossy(&res.stderr);
-        assert!(err.contains(needle), "case {k}: message does not name `{needle}`: {err}");
+        assert!(
+            err.contains(needle),
+            "case {k}: message does not name `{needle}`: {err}"
+        );
         assert!(!err.contains("panicked"), "case {k} panicked: {err}");
         assert!(!dir.path().join("o").join("relax.h5").exists());
     }
-    let missing = fvp().arg("relax").arg(Path::new("/nonexistent/case.toml")).output().unwrap();
+    let missing = fvp()
+        .arg("relax")
+        .arg(Path::new("/nonexistent/case.toml"))
+        .output()
+        .unwrap();
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/case.toml"));
 }
