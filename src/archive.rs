@@ -79,6 +79,18 @@ pub fn now_iso8601() -> String {
     )
 }
 
+/// Turns off HDF5's advisory file locking (HDF5 >= 1.10) before the library opens its first file: a run's
+/// archive must be readable by `fvp inspect`, h5py or ParaView while the run writes it, and a lock held
+/// through a descriptor inherited by a child process would make opening fail at random.
+pub fn init_hdf5() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        if std::env::var_os("HDF5_USE_FILE_LOCKING").is_none() {
+            std::env::set_var("HDF5_USE_FILE_LOCKING", "FALSE");
+        }
+    });
+}
+
 fn vstr(s: &str) -> VarLenUnicode {
     // VarLenUnicode rejects interior NUL bytes only; case text and paths have none after this.
     s.replace('\0', " ").parse().expect("no NUL characters")
@@ -110,6 +122,7 @@ impl ArchiveWriter {
         case_text: &str,
         prov: &Provenance,
     ) -> Result<ArchiveWriter, ArchiveError> {
+        init_hdf5();
         let p = path.display().to_string();
         let file = hdf5::File::create(path).map_err(|e| ArchiveError::Hdf5 {
             path: p.clone(),
@@ -328,6 +341,7 @@ fn read_str_attr(loc: &hdf5::Location, name: &str) -> hdf5::Result<String> {
 
 /// Opens an archive and lists what it holds.
 pub fn inspect(path: &Path) -> Result<ArchiveContents, ArchiveError> {
+    init_hdf5();
     let ps = path.display().to_string();
     let e = |source| ArchiveError::Hdf5 {
         path: ps.clone(),
@@ -387,6 +401,7 @@ pub fn inspect(path: &Path) -> Result<ArchiveContents, ArchiveError> {
 
 /// Reads `/Step#k` and `/static` back into particles (static first, then the step's particles).
 pub fn read_particles(path: &Path, step: usize) -> Result<Particles, ArchiveError> {
+    init_hdf5();
     let ps = path.display().to_string();
     let e = |source| ArchiveError::Hdf5 {
         path: ps.clone(),

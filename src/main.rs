@@ -32,6 +32,7 @@ enum Command {
 }
 
 fn main() {
+    fvp::archive::init_hdf5();
     let cli = Cli::parse();
     if let Some(n) = cli.threads {
         if let Err(e) = rayon::ThreadPoolBuilder::new()

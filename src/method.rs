@@ -146,17 +146,34 @@ pub fn reference_alpha(dim: Dimension, re_over_d: f64, angle: AngleFunction) -> 
 }
 
 /// One neighbour pair (i, j) with r_ij < r_e, seen from i: precomputed once per step and reused by every
-/// operator (divergence, matrix, gradient, viscosity).
+/// operator (divergence, matrix, gradient, viscosity). The unit vector n_ij is not stored (it is recomputed
+/// from the positions, which keeps the pair list small: the step is bound by memory traffic).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Pair {
     /// Index of j.
     pub j: u32,
-    /// r_ij, m.
-    pub r: f64,
+    /// 1 / r_ij, 1/m.
+    pub inv_r: f64,
     /// dS_ij of eq. 7.
     pub ds: f64,
+}
+
+impl Pair {
+    /// r_ij, m.
+    #[inline]
+    pub fn r(&self) -> f64 {
+        1.0 / self.inv_r
+    }
     /// n_ij = (r_j - r_i) / r_ij.
-    pub n: [f64; 3],
+    #[inline]
+    pub fn n(&self, xi: &[f64; 3], pos: &[[f64; 3]]) -> [f64; 3] {
+        let xj = &pos[self.j as usize];
+        [
+            (xj[0] - xi[0]) * self.inv_r,
+            (xj[1] - xi[1]) * self.inv_r,
+            (xj[2] - xi[2]) * self.inv_r,
+        ]
+    }
 }
 
 /// Builds the pair of (i, j) if r_ij < r_e.
@@ -168,12 +185,10 @@ pub fn pair(g: &Geometry, xi: &[f64; 3], xj: &[f64; 3], j: u32) -> Option<Pair> 
         return None;
     }
     let r = r2.sqrt();
-    let inv = 1.0 / r;
     Some(Pair {
         j,
-        r,
+        inv_r: 1.0 / r,
         ds: g.surface_area(r),
-        n: [d[0] * inv, d[1] * inv, d[2] * inv],
     })
 }
 
@@ -189,11 +204,12 @@ pub fn coverage(pairs: &[Pair]) -> f64 {
 }
 
 /// Vector coverage S_vec_i = sum_j n_ij dS_ij.
-pub fn coverage_vector(pairs: &[Pair]) -> [f64; 3] {
+pub fn coverage_vector(pairs: &[Pair], xi: &[f64; 3], pos: &[[f64; 3]]) -> [f64; 3] {
     let mut s = [0.0; 3];
     for p in pairs {
-        for (k, sk) in s.iter_mut().enumerate() {
-            *sk += p.n[k] * p.ds;
+        let n = p.n(xi, pos);
+        for (sk, nk) in s.iter_mut().zip(n) {
+            *sk += nk * p.ds;
         }
     }
     s
@@ -203,9 +219,12 @@ pub fn coverage_vector(pairs: &[Pair]) -> [f64; 3] {
 /// sphere (eq. 6, right-hand side; the u_i terms of the paper cancel against u_i . S_vec_i).
 /// Pairs for which `include(j)` is false are skipped.
 #[inline]
+#[allow(clippy::too_many_arguments)]
 pub fn divergence(
     g: &Geometry,
     pairs: &[Pair],
+    xi: &[f64; 3],
+    pos: &[[f64; 3]],
     ui: &[f64; 3],
     u: &[[f64; 3]],
     include: impl Fn(usize) -> bool,
@@ -218,7 +237,7 @@ pub fn divergence(
         }
         let uj = &u[j];
         let du = [uj[0] - ui[0], uj[1] - ui[1], uj[2] - ui[2]];
-        s += dot(&du, &p.n) * p.ds / p.r;
+        s += dot(&du, &p.n(xi, pos)) * p.ds * p.inv_r;
     }
     g.radius * s
 }
@@ -226,18 +245,28 @@ pub fn divergence(
 /// Gradient G_i(p) = sum_j [p_i + lambda_ij (p_j - p_i)] n_ij dS_ij with lambda = R / r_ij (eq. 6), clamped at
 /// 1 when `clamp_lambda` (METHOD.md section 3). The surface integral of p n; divide by V for the mean.
 #[inline]
-pub fn gradient(g: &Geometry, pairs: &[Pair], pi: f64, p: &[f64], clamp_lambda: bool) -> [f64; 3] {
+#[allow(clippy::too_many_arguments)]
+pub fn gradient(
+    g: &Geometry,
+    pairs: &[Pair],
+    xi: &[f64; 3],
+    pos: &[[f64; 3]],
+    pi: f64,
+    p: &[f64],
+    clamp_lambda: bool,
+) -> [f64; 3] {
     let mut s = [0.0; 3];
     for q in pairs {
-        let mut lambda = g.radius / q.r;
+        let mut lambda = g.radius * q.inv_r;
         if clamp_lambda && lambda > 1.0 {
             lambda = 1.0;
         }
         let face = pi + lambda * (p[q.j as usize] - pi);
         let f = face * q.ds;
-        s[0] += f * q.n[0];
-        s[1] += f * q.n[1];
-        s[2] += f * q.n[2];
+        let n = q.n(xi, pos);
+        s[0] += f * n[0];
+        s[1] += f * n[1];
+        s[2] += f * n[2];
     }
     s
 }
@@ -262,7 +291,7 @@ pub fn laplacian(
 ) -> f64 {
     let mut s = 0.0;
     for q in pairs {
-        s += g.kappa(form, q.r) * (p[q.j as usize] - pi) * q.ds;
+        s += g.kappa(form, q.r()) * (p[q.j as usize] - pi) * q.ds;
     }
     if fluid {
         s -= pi * free_surface_term(g, coverage(pairs));
@@ -309,7 +338,7 @@ mod tests {
     fn neighbour_count_and_full_coverage() {
         for (dim, count) in [(Dimension::Three, 122), (Dimension::Two, 28)] {
             let g = Geometry::new(dim, 0.02, 3.1, AngleFunction::Arcsin);
-            let (_, pairs) = lattice_pairs(&g);
+            let (xs, pairs) = lattice_pairs(&g);
             assert_eq!(pairs.len(), count, "{dim:?}");
             let s = coverage(&pairs);
             assert!(
@@ -317,7 +346,7 @@ mod tests {
                 "{dim:?}: S/A = {}",
                 s / g.area
             );
-            let sv = coverage_vector(&pairs);
+            let sv = coverage_vector(&pairs, &[0.0; 3], &xs);
             assert!(sv.iter().all(|c| c.abs() < 1e-12 * g.area), "{sv:?}");
             assert!(free_surface_term(&g, s).abs() < 1e-9 * g.area / g.radius);
         }
@@ -335,12 +364,12 @@ mod tests {
                 .iter()
                 .map(|x| [a * x[0] + 0.3, b * x[1] - 0.2, c * x[2] + 1.0])
                 .collect();
-            let div = divergence(&g, &pairs, &u[0], &u, |_| true) / g.volume;
+            let div = divergence(&g, &pairs, &xs[0], &xs, &u[0], &u, |_| true) / g.volume;
             assert!((div - (a + b + c)).abs() < 1e-10, "{dim:?}: div = {div}");
             // p = p0 + k . x: grad p = k.
             let k = [2.0, -3.0 * third, 5.0];
             let p: Vec<f64> = xs.iter().map(|x| 7.0 + dot(&k, x)).collect();
-            let gr = gradient(&g, &pairs, p[0], &p, false);
+            let gr = gradient(&g, &pairs, &xs[0], &xs, p[0], &p, false);
             for d in 0..3 {
                 let got = gr[d] / g.volume;
                 assert!(
@@ -366,7 +395,7 @@ mod tests {
             let exact = 2.0 * g.volume; // volume integral of d2(x^2)/dx2 = 2
             let paper = laplacian(&g, LaplacianForm::Paper, &pairs, 0.0, &p, true) / exact;
             let c_formula: f64 =
-                pairs.iter().map(|q| q.r * q.ds).sum::<f64>() / (2.0 * g.radius * g.area);
+                pairs.iter().map(|q| q.r() * q.ds).sum::<f64>() / (2.0 * g.radius * g.area);
             assert!((paper - c_want).abs() < 1e-3, "{dim:?}: c = {paper}");
             assert!(
                 (c_formula - c_want).abs() < 1e-3,
@@ -390,8 +419,11 @@ mod tests {
         let pab = pair(&g, &a, &b, 1).unwrap();
         let pba = pair(&g, &b, &a, 0).unwrap();
         assert_eq!(pab.ds, pba.ds);
+        assert_eq!(pab.inv_r, pba.inv_r);
+        let pos = [a, b];
+        let (nab, nba) = (pab.n(&a, &pos), pba.n(&b, &pos));
         for k in 0..3 {
-            assert!((pab.n[k] + pba.n[k]).abs() < 1e-15);
+            assert!((nab[k] + nba[k]).abs() < 1e-15);
         }
     }
 }

@@ -223,6 +223,23 @@ pub fn split_rows<'a, T>(mut data: &'a mut [T], start: &[usize]) -> Vec<&'a mut 
     out
 }
 
+/// Splits `data` into the slices `a..b` of increasing, disjoint ranges.
+pub fn split_ranges<'a, T>(
+    mut data: &'a mut [T],
+    ranges: impl Iterator<Item = (usize, usize)>,
+) -> Vec<&'a mut [T]> {
+    let mut out = Vec::new();
+    let mut at = 0;
+    for (a, b) in ranges {
+        let (_, rest) = data.split_at_mut(a - at);
+        let (head, tail) = rest.split_at_mut(b - a);
+        out.push(head);
+        data = tail;
+        at = b;
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -272,7 +289,10 @@ mod tests {
         }
         assert!(l.rows.iter().any(|&i| p.kind[i as usize] == Kind::Wall));
         assert!(!ns.needs_rebuild(&p));
-        p.pos[0][0] += 0.006;
+        let f = (0..p.len()).find(|&i| p.kind[i].is_fluid()).unwrap();
+        p.pos[f][0] += 0.004; // less than half the skin
+        assert!(!ns.needs_rebuild(&p));
+        p.pos[f][0] += 0.002; // now more
         assert!(ns.needs_rebuild(&p));
     }
 

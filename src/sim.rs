@@ -7,7 +7,7 @@ use crate::case::{
     Case, LaplacianForm, MethodOptions, SolverOptions, TimePolicy, TimeSpec, ViscosityScheme,
 };
 use crate::method::{self, Geometry, Pair};
-use crate::neighbours::{split_rows, NeighbourSearch};
+use crate::neighbours::{split_ranges, split_rows, NeighbourSearch};
 use crate::scene::{Kind, Scene};
 use crate::solver::{self, SolveStats, SymMatrix};
 use rayon::prelude::*;
@@ -291,6 +291,7 @@ impl Simulation {
         let rho = self.params.rho;
         let rows = &self.search.lists.rows;
         let kind = &self.scene.particles.kind;
+        let pos = &self.scene.particles.pos;
         // Active walls: a wall row with a fluid pair (METHOD.md section 5). Unknowns in particle order.
         let is_unknown: Vec<bool> = (0..rows.len())
             .into_par_iter()
@@ -343,34 +344,27 @@ impl Simulation {
         let unknown_of = &self.unknown_of;
         // The matrix's storage is reused from step to step (it is the largest allocation of the step).
         let mut a = std::mem::take(&mut self.matrix);
-        let counts: Vec<usize> = unknown_rows
-            .par_iter()
-            .map(|&r| {
-                self.row_pairs(r as usize)
-                    .iter()
-                    .filter(|q| unknown_of[q.j as usize] != NONE)
-                    .count()
-            })
-            .collect();
+        // Row u gets the slots of its pair list (an upper bound of its entries).
+        let lists = &self.search.lists;
+        let nslots = lists.candidates.len();
         a.start.clear();
-        a.start.reserve(nu_count + 1);
-        a.start.push(0);
-        for c in &counts {
-            a.start.push(a.start.last().copied().unwrap_or(0) + c);
-        }
-        let nnz = a.start[nu_count];
+        a.start
+            .extend(unknown_rows.iter().map(|&r| lists.start[r as usize]));
+        a.end.resize(nu_count, 0);
         a.diag.resize(nu_count, 0.0);
-        a.col.resize(nnz, 0);
-        a.val.resize(nnz, 0.0);
+        a.col.resize(nslots, 0);
+        a.val.resize(nslots, 0.0);
         let mut rhs = vec![0.0; nu_count];
         {
-            let cols = split_rows(&mut a.col, &a.start);
-            let vals = split_rows(&mut a.val, &a.start);
+            let slots = |r: &u32| (lists.start[*r as usize], lists.start[*r as usize + 1]);
+            let cols = split_ranges(&mut a.col, unknown_rows.iter().map(slots));
+            let vals = split_ranges(&mut a.val, unknown_rows.iter().map(slots));
             cols.into_par_iter()
                 .zip(vals.into_par_iter())
                 .zip(a.diag.par_iter_mut().zip(rhs.par_iter_mut()))
+                .zip(a.end.par_iter_mut().zip(a.start.par_iter()))
                 .zip(unknown_rows.par_iter())
-                .for_each(|(((cs, vs), (d, b)), &r)| {
+                .for_each(|((((cs, vs), (d, b)), (end, start)), &r)| {
                     let i = rows[r as usize] as usize;
                     let pairs = self.row_pairs(r as usize);
                     let fluid = kind[i].is_fluid();
@@ -381,7 +375,7 @@ impl Simulation {
                         if ju == NONE {
                             continue; // inactive wall: no flux (Neumann), METHOD.md section 7
                         }
-                        let w = g.kappa(form, q.r) * q.ds;
+                        let w = g.kappa(form, q.r()) * q.ds;
                         cs[k] = ju;
                         vs[k] = -w;
                         diag += w;
@@ -391,8 +385,16 @@ impl Simulation {
                     if fluid {
                         let s = method::coverage(pairs);
                         diag += method::free_surface_term(&g, s);
-                        source =
-                            rho / dt * method::divergence(&g, pairs, &vstar[i], &vstar, |_| true);
+                        source = rho / dt
+                            * method::divergence(
+                                &g,
+                                pairs,
+                                &pos[i],
+                                pos,
+                                &vstar[i],
+                                &vstar,
+                                |_| true,
+                            );
                         if gamma > 0.0 {
                             // Density term: compressed particles (S_i > A) get a larger pressure.
                             source -=
@@ -401,12 +403,13 @@ impl Simulation {
                     } else {
                         // Wall rows see only the fluid's motion: rigid wall-wall motion carries no volume change.
                         source = rho / dt
-                            * method::divergence(&g, pairs, &vstar[i], &vstar, |j| {
+                            * method::divergence(&g, pairs, &pos[i], pos, &vstar[i], &vstar, |j| {
                                 kind[j].is_fluid()
                             });
                     }
                     *d = diag;
                     *b = -source;
+                    *end = start + k;
                 });
         }
         let t3 = Instant::now();
@@ -455,6 +458,8 @@ impl Simulation {
                 let gr = method::gradient(
                     &g,
                     self.row_pairs(row_of[i] as usize),
+                    &pos[i],
+                    pos,
                     pressure[i],
                     &pressure,
                     clamp,
@@ -563,7 +568,7 @@ impl Simulation {
             let mut s = [0.0; 3];
             for q in self.row_pairs(row_of[i] as usize) {
                 let vj = wall_v(q.j as usize);
-                let w = q.ds / q.r;
+                let w = q.ds * q.inv_r;
                 for k in 0..3 {
                     s[k] += w * (vj[k] - v[i][k]);
                 }
@@ -585,20 +590,17 @@ impl Simulation {
         for (k, &i) in fluid.iter().enumerate() {
             fidx[i] = k as u32;
         }
-        let mut a = SymMatrix {
-            diag: vec![1.0; fluid.len()],
-            start: vec![0],
-            ..Default::default()
-        };
+        let (mut diag, mut offsets, mut col, mut val) =
+            (vec![1.0; fluid.len()], vec![0], Vec::new(), Vec::new());
         let mut wall_term = vec![[0.0; 3]; fluid.len()];
         for (k, &i) in fluid.iter().enumerate() {
             for q in self.row_pairs(self.row_of[i] as usize) {
-                let w = c * q.ds / q.r;
-                a.diag[k] += w;
+                let w = c * q.ds * q.inv_r;
+                diag[k] += w;
                 let j = q.j as usize;
                 if fidx[j] != NONE {
-                    a.col.push(fidx[j]);
-                    a.val.push(-w);
+                    col.push(fidx[j]);
+                    val.push(-w);
                 } else {
                     let vj = if kind[j] == Kind::Gate {
                         self.gate_velocity
@@ -610,8 +612,9 @@ impl Simulation {
                     }
                 }
             }
-            a.start.push(a.col.len());
+            offsets.push(col.len());
         }
+        let a = SymMatrix::from_csr(diag, offsets, col, val);
         let mut iters = 0;
         for d in 0..3 {
             let b: Vec<f64> = fluid
@@ -653,6 +656,7 @@ impl Simulation {
         let lim = self.params.method.collision_distance_over_spacing * self.params.geometry.spacing;
         let e = self.params.method.collision_restitution;
         let kind = &self.scene.particles.kind;
+        let pos = &self.scene.particles.pos;
         let row_of = &self.row_of;
         let old = vel.to_vec();
         vel.par_iter_mut().enumerate().for_each(|(i, v)| {
@@ -660,15 +664,16 @@ impl Simulation {
                 return;
             }
             for q in self.row_pairs(row_of[i] as usize) {
-                if q.r >= lim {
+                if q.inv_r * lim <= 1.0 {
                     continue;
                 }
                 let j = q.j as usize;
                 let vj = if kind[j].is_fluid() { old[j] } else { [0.0; 3] };
-                let vn: f64 = (0..3).map(|k| (vj[k] - old[i][k]) * q.n[k]).sum();
+                let n = q.n(&pos[i], pos);
+                let vn: f64 = (0..3).map(|k| (vj[k] - old[i][k]) * n[k]).sum();
                 if vn < 0.0 {
                     let share = if kind[j].is_fluid() { 0.5 } else { 1.0 };
-                    for (vc, nc) in v.iter_mut().zip(q.n) {
+                    for (vc, nc) in v.iter_mut().zip(n) {
                         *vc += (1.0 + e) * share * vn * nc;
                     }
                 }

@@ -4,12 +4,14 @@
 
 use rayon::prelude::*;
 
-/// A symmetric matrix stored as its diagonal and its off-diagonal part in CSR form (both triangles).
+/// A symmetric matrix stored as its diagonal and its off-diagonal part (both triangles) in padded CSR
+/// form: row i's entries are `start[i]..end[i]` of `col` and `val` (rows may leave unused slots, so that
+/// the matrix can be filled in one parallel pass over the neighbour pairs).
 #[derive(Debug, Clone, Default)]
 pub struct SymMatrix {
     pub diag: Vec<f64>,
-    /// `start[i]..start[i + 1]` indexes `col` and `val` for row i.
     pub start: Vec<usize>,
+    pub end: Vec<usize>,
     pub col: Vec<u32>,
     pub val: Vec<f64>,
 }
@@ -21,6 +23,25 @@ impl SymMatrix {
         self.diag.len()
     }
 
+    /// A matrix from plain CSR offsets (`offsets[i]..offsets[i + 1]` is row i).
+    pub fn from_csr(
+        diag: Vec<f64>,
+        offsets: Vec<usize>,
+        col: Vec<u32>,
+        val: Vec<f64>,
+    ) -> SymMatrix {
+        let end = offsets[1..].to_vec();
+        let mut start = offsets;
+        start.pop();
+        SymMatrix {
+            diag,
+            start,
+            end,
+            col,
+            val,
+        }
+    }
+
     /// y = A x, rows in parallel.
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ys)| {
@@ -28,7 +49,7 @@ impl SymMatrix {
             for (k, yi) in ys.iter_mut().enumerate() {
                 let i = base + k;
                 let mut s = self.diag[i] * x[i];
-                for e in self.start[i]..self.start[i + 1] {
+                for e in self.start[i]..self.end[i] {
                     s += self.val[e] * x[self.col[e] as usize];
                 }
                 *yi = s;
@@ -47,7 +68,7 @@ impl SymMatrix {
                 for (k, yi) in ys.iter_mut().enumerate() {
                     let i = base + k;
                     let mut s = self.diag[i] * x[i];
-                    for e in self.start[i]..self.start[i + 1] {
+                    for e in self.start[i]..self.end[i] {
                         s += self.val[e] * x[self.col[e] as usize];
                     }
                     *yi = s;
@@ -83,7 +104,7 @@ impl SymMatrix {
         let mut tri = sprs::TriMat::new((n, n));
         for i in 0..n {
             tri.add_triplet(i, i, self.diag[i]);
-            for e in self.start[i]..self.start[i + 1] {
+            for e in self.start[i]..self.end[i] {
                 tri.add_triplet(i, self.col[e] as usize, self.val[e]);
             }
         }
@@ -196,11 +217,8 @@ mod tests {
     /// A 2D Poisson-like SPD matrix with a Dirichlet-ish diagonal shift.
     fn grid_matrix(m: usize, shift: f64) -> SymMatrix {
         let n = m * m;
-        let mut a = SymMatrix {
-            diag: vec![0.0; n],
-            start: vec![0],
-            ..Default::default()
-        };
+        let (mut diag, mut offsets, mut col, mut val) =
+            (vec![0.0; n], vec![0], Vec::new(), Vec::new());
         for i in 0..m {
             for j in 0..m {
                 let k = i * m + j;
@@ -208,16 +226,16 @@ mod tests {
                 for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
                     let (ii, jj) = (i as i64 + di, j as i64 + dj);
                     if ii >= 0 && jj >= 0 && (ii as usize) < m && (jj as usize) < m {
-                        a.col.push((ii as usize * m + jj as usize) as u32);
-                        a.val.push(-1.0);
+                        col.push((ii as usize * m + jj as usize) as u32);
+                        val.push(-1.0);
                         d += 1.0;
                     }
                 }
-                a.diag[k] = d;
-                a.start.push(a.col.len());
+                diag[k] = d;
+                offsets.push(col.len());
             }
         }
-        a
+        SymMatrix::from_csr(diag, offsets, col, val)
     }
 
     #[test]
