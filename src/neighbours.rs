@@ -224,10 +224,10 @@ pub fn split_rows<'a, T>(mut data: &'a mut [T], start: &[usize]) -> Vec<&'a mut 
 }
 
 /// Splits `data` into the slices `a..b` of increasing, disjoint ranges.
-pub fn split_ranges<'a, T>(
-    mut data: &'a mut [T],
+pub fn split_ranges<T>(
+    mut data: &mut [T],
     ranges: impl Iterator<Item = (usize, usize)>,
-) -> Vec<&'a mut [T]> {
+) -> Vec<&mut [T]> {
     let mut out = Vec::new();
     let mut at = 0;
     for (a, b) in ranges {
