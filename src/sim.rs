@@ -151,6 +151,8 @@ pub struct Simulation {
     pub speed_limit: f64,
     /// Storage of the pressure matrix, reused between steps.
     matrix: SymMatrix,
+    /// Pressure of the step before the last, by particle id (NaN where unknown), for the warm start.
+    previous_pressure: Vec<f64>,
 }
 
 const NONE: u32 = u32::MAX;
@@ -166,6 +168,7 @@ impl Simulation {
         Simulation {
             speed_limit,
             matrix: SymMatrix::default(),
+            previous_pressure: Vec::new(),
             params,
             scene,
             time: 0.0,
@@ -413,9 +416,20 @@ impl Simulation {
                 });
         }
         let t3 = Instant::now();
+        // Warm start: the last pressure, extrapolated linearly in time from the two last steps (the
+        // pressure of a particle that just joined the solve is its last value, 0 for a fresh wall).
+        let ids = &self.scene.particles.id;
+        let prev = &self.previous_pressure;
         let mut x: Vec<f64> = unknown_rows
             .iter()
-            .map(|&r| self.scene.particles.pressure[rows[r as usize] as usize])
+            .map(|&r| {
+                let i = rows[r as usize] as usize;
+                let pn = self.scene.particles.pressure[i];
+                match prev.get(ids[i] as usize) {
+                    Some(&pm) if pm.is_finite() => 2.0 * pn - pm,
+                    _ => pn,
+                }
+            })
             .collect();
         let stats = solver::pcg(
             &a,
@@ -493,6 +507,12 @@ impl Simulation {
             }
         }
         p.vel = vel;
+        let max_id = p.id.iter().copied().max().unwrap_or(0) as usize;
+        self.previous_pressure.clear();
+        self.previous_pressure.resize(max_id + 1, f64::NAN);
+        for (&id, &pr) in p.id.iter().zip(p.pressure.iter()) {
+            self.previous_pressure[id as usize] = pr;
+        }
         p.pressure = pressure;
         let p = &self.scene.particles;
         self.time += dt;
