@@ -10,7 +10,6 @@
 
 use crate::archive::ArchiveError;
 use crate::probes::Probe;
-use hdf5::types::VarLenUnicode;
 
 /// How a series is stored and when it writes by itself.
 #[derive(Debug, Clone, PartialEq)]
@@ -61,16 +60,7 @@ impl std::fmt::Debug for AppendableSeries {
     }
 }
 
-fn vstr(s: &str) -> VarLenUnicode {
-    // VarLenUnicode rejects interior NUL bytes only.
-    s.replace('\0', " ").parse().expect("no NUL characters")
-}
-
-fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
-    loc.new_attr::<VarLenUnicode>()
-        .create(name)?
-        .write_scalar(&vstr(value))
-}
+use crate::archive::str_attr;
 
 fn location(g: &hdf5::Group) -> String {
     format!("{}:{}", g.filename(), g.name())
@@ -323,6 +313,7 @@ pub fn read_rows(group: &hdf5::Group, names: &[&str]) -> Result<Vec<Vec<f64>>, A
 mod tests {
     use super::*;
     use crate::probes::{PressureEstimator, PressureSensor};
+    use hdf5::types::VarLenUnicode;
 
     #[test]
     fn rows_appended_over_several_flushes_read_back_equal() {

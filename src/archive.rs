@@ -91,7 +91,7 @@ pub fn init_hdf5() {
     });
 }
 
-fn vstr(s: &str) -> VarLenUnicode {
+pub(crate) fn vstr(s: &str) -> VarLenUnicode {
     // VarLenUnicode rejects interior NUL bytes only; case text and paths have none after this.
     s.replace('\0', " ").parse().expect("no NUL characters")
 }
@@ -256,7 +256,27 @@ impl ArchiveWriter {
     }
 }
 
-fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
+/// A 1-D dataset chunked along the particle axis, shuffled and deflated, with its `units` attribute.
+fn chunked_dataset<T: hdf5::H5Type>(
+    g: &hdf5::Group,
+    name: &str,
+    unit: &str,
+    data: &[T],
+    chunk: usize,
+) -> hdf5::Result<hdf5::Dataset> {
+    let ds = g
+        .new_dataset_builder()
+        .with_data(data)
+        .chunk(chunk)
+        .shuffle()
+        .deflate(1)
+        .create(name)?;
+    str_attr(&ds, "units", unit)?;
+    Ok(ds)
+}
+
+/// Writes a variable-length UTF-8 string attribute.
+pub(crate) fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
     loc.new_attr::<VarLenUnicode>()
         .create(name)?
         .write_scalar(&vstr(value))
@@ -270,16 +290,8 @@ fn write_particles(
 ) -> hdf5::Result<()> {
     let n = sel.len();
     let chunk = n.clamp(1, CHUNK);
-    let f64_ds = |name: &str, unit: &str, v: Vec<f64>| -> hdf5::Result<()> {
-        let ds = g
-            .new_dataset_builder()
-            .with_data(v.as_slice())
-            .chunk(chunk)
-            .shuffle()
-            .deflate(1)
-            .create(name)?;
-        str_attr(&ds, "units", unit)
-    };
+    let f64_ds =
+        |name: &str, unit: &str, v: Vec<f64>| chunked_dataset(g, name, unit, &v, chunk).map(|_| ());
     for (k, axis) in ["x", "y", "z"].iter().enumerate() {
         f64_ds(axis, "m", sel.iter().map(|&i| p.pos[i][k]).collect())?;
     }
@@ -298,23 +310,9 @@ fn write_particles(
         )?;
     }
     let ids: Vec<i64> = sel.iter().map(|&i| i64::from(p.id[i])).collect();
-    let ds = g
-        .new_dataset_builder()
-        .with_data(ids.as_slice())
-        .chunk(chunk)
-        .shuffle()
-        .deflate(1)
-        .create("id")?;
-    str_attr(&ds, "units", "1")?;
+    chunked_dataset(g, "id", "1", &ids, chunk)?;
     let kinds: Vec<i32> = sel.iter().map(|&i| p.kind[i] as i32).collect();
-    let ds = g
-        .new_dataset_builder()
-        .with_data(kinds.as_slice())
-        .chunk(chunk)
-        .shuffle()
-        .deflate(1)
-        .create("kind")?;
-    str_attr(&ds, "units", "1")?;
+    let ds = chunked_dataset(g, "kind", "1", &kinds, chunk)?;
     str_attr(&ds, "meaning", "0 fluid, 1 wall, 2 gate, 3 obstacle")
 }
 
