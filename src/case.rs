@@ -82,6 +82,11 @@ pub struct Case {
     pub solver: SolverOptions,
     #[serde(default)]
     pub relax: RelaxSpec,
+    #[serde(default)]
+    pub simulate: SimulateSpec,
+    /// Pressure sensors, water-level gauges and the surge-front tracker (`[[probe]]`, see `probes`).
+    #[serde(default, rename = "probe")]
+    pub probes: Vec<crate::probes::Probe>,
 }
 
 /// Particle lattice.
@@ -175,6 +180,83 @@ pub struct GateSpec {
     /// Layers of gate particles (default: the wall layers).
     #[serde(default)]
     pub layers: Option<usize>,
+    /// How the gate opens in `simulate` (`relax` always holds it): `instant` (removed at t = 0),
+    /// `constant_speed` (lifted at `lift_speed_mps`), or `table` (lift displacement `lift_m` at the times
+    /// `lift_time_s`, linear in between, e.g. a measured flap motion).
+    #[serde(default)]
+    pub lift_law: LiftLaw,
+    /// Lift speed of the `constant_speed` law, m/s (Lobovsky et al. 2014: 3.46 m/s median for H = 300 mm).
+    #[serde(default)]
+    pub lift_speed_mps: Option<f64>,
+    /// Times of the `table` law, s, increasing from 0.
+    #[serde(default)]
+    pub lift_time_s: Option<Vec<f64>>,
+    /// Lift displacements of the `table` law at `lift_time_s`, m, starting at 0.
+    #[serde(default)]
+    pub lift_m: Option<Vec<f64>>,
+}
+
+/// How the gate opens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LiftLaw {
+    #[default]
+    Instant,
+    ConstantSpeed,
+    Table,
+}
+
+impl GateSpec {
+    /// Lift displacement (m) and speed (m/s) at time t since the gate started to open.
+    pub fn lift(&self, t: f64) -> (f64, f64) {
+        match self.lift_law {
+            LiftLaw::Instant => (f64::INFINITY, 0.0),
+            LiftLaw::ConstantSpeed => {
+                let v = self.lift_speed_mps.unwrap_or(0.0);
+                (v * t, v)
+            }
+            LiftLaw::Table => {
+                let (ts, zs) = match (&self.lift_time_s, &self.lift_m) {
+                    (Some(a), Some(b)) => (a, b),
+                    _ => return (0.0, 0.0),
+                };
+                match ts.iter().position(|&x| x > t) {
+                    Some(0) => (zs[0], 0.0),
+                    Some(k) => {
+                        let v = (zs[k] - zs[k - 1]) / (ts[k] - ts[k - 1]);
+                        (zs[k - 1] + v * (t - ts[k - 1]), v)
+                    }
+                    None => (*zs.last().unwrap_or(&0.0), 0.0),
+                }
+            }
+        }
+    }
+}
+
+/// The dam-break run of `fvp simulate`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulateSpec {
+    /// Simulated time to reach, s.
+    #[serde(default = "default_sim_end")]
+    pub end_time_s: f64,
+    /// Interval between particle snapshots in the archive, s.
+    #[serde(default = "default_snapshot")]
+    pub snapshot_interval_s: f64,
+}
+fn default_sim_end() -> f64 {
+    1.5
+}
+fn default_snapshot() -> f64 {
+    0.01
+}
+impl Default for SimulateSpec {
+    fn default() -> Self {
+        SimulateSpec {
+            end_time_s: default_sim_end(),
+            snapshot_interval_s: default_snapshot(),
+        }
+    }
 }
 
 /// The time policy.
@@ -418,6 +500,28 @@ impl Case {
         Ok(case)
     }
 
+    /// The probes with every pressure-sensor centre that lies within half a spacing of a tank face as
+    /// given moved onto that face as snapped to the lattice (`Scene::snapped`), so that a sensor "on the
+    /// right wall at x = L" stays on the model's wall.
+    pub fn probes_snapped(&self, snapped: [f64; 3]) -> Vec<crate::probes::Probe> {
+        let d = self.particles.spacing_m;
+        let given = [self.tank.length_m, self.depth(), self.tank.height_m];
+        let mut out = self.probes.clone();
+        for p in &mut out {
+            if let crate::probes::Probe::Pressure(s) = p {
+                for k in 0..3 {
+                    if self.dimension == Dimension::Two && k == 1 {
+                        continue;
+                    }
+                    if (s.centre_m[k] - given[k]).abs() < 0.5 * d {
+                        s.centre_m[k] += snapped[k] - given[k];
+                    }
+                }
+            }
+        }
+        out
+    }
+
     /// Depth along y that the model uses: the tank depth in 3D, one spacing in 2D.
     pub fn depth(&self) -> f64 {
         match self.dimension {
@@ -575,6 +679,44 @@ impl Case {
                     return Err(bad("gate.layers", l.to_string(), "must lie in [1, 8]"));
                 }
             }
+            match g.lift_law {
+                LiftLaw::Instant => {}
+                LiftLaw::ConstantSpeed => match g.lift_speed_mps {
+                    Some(v) => positive("gate.lift_speed_mps", v)?,
+                    None => {
+                        return Err(bad(
+                            "gate.lift_speed_mps",
+                            "(missing)".into(),
+                            "the constant_speed law needs the lift speed",
+                        ))
+                    }
+                },
+                LiftLaw::Table => {
+                    let (ts, zs) = match (&g.lift_time_s, &g.lift_m) {
+                        (Some(a), Some(b)) => (a, b),
+                        _ => {
+                            return Err(bad(
+                                "gate.lift_time_s",
+                                "(missing)".into(),
+                                "the table law needs lift_time_s and lift_m",
+                            ))
+                        }
+                    };
+                    if ts.len() != zs.len() || ts.len() < 2 {
+                        return Err(bad(
+                            "gate.lift_m",
+                            format!("{} values", zs.len()),
+                            &format!("needs as many values as lift_time_s ({}), at least 2", ts.len()),
+                        ));
+                    }
+                    if ts[0] != 0.0 || ts.windows(2).any(|w| !(w[1] > w[0])) || ts.iter().any(|t| !t.is_finite()) {
+                        return Err(bad("gate.lift_time_s", format!("{ts:?}"), "must start at 0 and increase"));
+                    }
+                    if zs.iter().any(|z| !z.is_finite()) {
+                        return Err(bad("gate.lift_m", format!("{zs:?}"), "must be finite"));
+                    }
+                }
+            }
         }
         positive("time.dt_s", self.time.dt_s)?;
         in_range("time.courant", self.time.courant, 1e-3, 2.0)?;
@@ -616,6 +758,24 @@ impl Case {
                 "must be at least 1",
             ));
         }
+        positive("simulate.end_time_s", self.simulate.end_time_s)?;
+        positive("simulate.snapshot_interval_s", self.simulate.snapshot_interval_s)?;
+        // Probes may name the tank's faces as given or as snapped to the lattice (see Case::probes_snapped).
+        let snap = |l: f64| (l / d).round().max(1.0) * d;
+        let outer = [
+            snap(self.tank.length_m).max(self.tank.length_m),
+            match self.dimension {
+                Dimension::Three => snap(depth).max(depth),
+                Dimension::Two => 0.0,
+            },
+            snap(self.tank.height_m).max(self.tank.height_m),
+        ];
+        crate::probes::validate(&self.probes, outer, self.dimension).map_err(|e| CaseError::Invalid {
+            path: origin.to_string(),
+            key: "probe".into(),
+            value: String::new(),
+            why: e.to_string(),
+        })?;
         positive("relax.end_time_s", self.relax.end_time_s)?;
         in_range(
             "relax.min_time_s",

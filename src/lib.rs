@@ -10,5 +10,6 @@ pub mod probes;
 pub mod relax;
 pub mod scene;
 pub mod sim;
+pub mod simulate;
 pub mod solver;
 pub mod xdmf;

@@ -23,6 +23,8 @@ struct Cli {
 enum Command {
     /// Still-water relaxation: settle the water behind the gate, write DIR/relax.h5 and DIR/relax.json.
     Relax(commands::relax::RelaxArgs),
+    /// Dam break from the relaxed layout: DIR/run.h5, run.xdmf, probes.csv, simulate.json.
+    Simulate(commands::simulate::SimulateArgs),
     /// GUM (JCGM 100:2008) uncertainty budget from a TOML budget file.
     Gum(commands::gum::GumArgs),
     /// Student-t confidence interval (eq. 10 of Hibi et al.) of per-trial values.
@@ -45,6 +47,7 @@ fn main() {
     }
     let result = match cli.command {
         Command::Relax(a) => commands::relax::run(a),
+        Command::Simulate(a) => commands::simulate::run(a),
         Command::Gum(a) => commands::gum::run(a),
         Command::Ci(a) => commands::ci::run(a),
         Command::Inspect(a) => commands::inspect::run(a),

@@ -323,7 +323,8 @@ impl Simulation {
         for (v, k) in vstar.iter_mut().zip(kind.iter()) {
             match k {
                 Kind::Fluid => v[2] -= dt * self.params.g,
-                Kind::Gate => *v = self.gate_velocity,
+                // The gate slides in its own plane: its motion is tangential to its faces and carries no
+                // volume change, so it enters the pressure source at rest (it moves in the advection).
                 _ => *v = [0.0; 3],
             }
         }
@@ -499,11 +500,21 @@ impl Simulation {
 
         // 4. Advection (fluid) and the prescribed motion of the gate.
         let p = &mut self.scene.particles;
-        for ((x, v), k) in p.pos.iter_mut().zip(vel.iter()).zip(p.kind.iter()) {
-            if matches!(k, Kind::Fluid | Kind::Gate) {
-                for (xc, vc) in x.iter_mut().zip(v) {
-                    *xc += dt * vc;
+        let gv = self.gate_velocity;
+        for ((x, v), k) in p.pos.iter_mut().zip(vel.iter_mut()).zip(p.kind.iter()) {
+            match k {
+                Kind::Fluid => {
+                    for (xc, vc) in x.iter_mut().zip(v.iter()) {
+                        *xc += dt * vc;
+                    }
                 }
+                Kind::Gate => {
+                    *v = gv;
+                    for (xc, vc) in x.iter_mut().zip(gv) {
+                        *xc += dt * vc;
+                    }
+                }
+                _ => {}
             }
         }
         p.vel = vel;

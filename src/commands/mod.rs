@@ -3,3 +3,4 @@ pub mod ci;
 pub mod gum;
 pub mod inspect;
 pub mod relax;
+pub mod simulate;

@@ -1,0 +1,99 @@
+use anyhow::{bail, Context};
+use clap::Args;
+use fvp::case::Case;
+use fvp::simulate::{simulate, SimulateOptions};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(Args)]
+pub struct SimulateArgs {
+    /// The case file (TOML).
+    pub case: PathBuf,
+    /// Relax file to start from (default: DIR/relax.h5 when present, else the lattice).
+    #[arg(long)]
+    pub from: Option<PathBuf>,
+    /// Output folder (default: runs/<case name>/).
+    #[arg(short = 'o', long = "out")]
+    pub out: Option<PathBuf>,
+    /// Replace an existing run.h5.
+    #[arg(long)]
+    pub force: bool,
+}
+
+pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
+    let (case, text) = Case::load(&a.case)?;
+    let dir = a.out.clone().unwrap_or_else(|| Path::new("runs").join(&case.name));
+    let from = a.from.clone().or_else(|| {
+        let p = dir.join("relax.h5");
+        p.exists().then_some(p)
+    });
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // Ctrl-C ends the run after the current step, with every file complete.
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("cannot install the Ctrl-C handler")?;
+    }
+    let end = case.simulate.end_time_s;
+    let bar = ProgressBar::new((end * 1e4).round() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("simulate {bar:30} {msg} [{elapsed_precise} < {eta_precise}]")
+            .expect("valid template"),
+    );
+    let mut last = Instant::now();
+    let (mut steps, mut t_last) = (0u64, Instant::now());
+    let opts = SimulateOptions {
+        out_dir: dir.clone(),
+        from,
+        force: a.force,
+    };
+    let out = simulate(&case, &text, &opts, &stop, |rep, _| {
+        steps += 1;
+        if last.elapsed().as_millis() > 250 {
+            let rate = steps as f64 / t_last.elapsed().as_secs_f64();
+            bar.set_position((rep.time * 1e4) as u64);
+            bar.set_message(format!(
+                "t = {:.4} s, {:.1} steps/s, {} CG iterations",
+                rep.time, rate, rep.pressure.iterations
+            ));
+            last = Instant::now();
+            steps = 0;
+            t_last = Instant::now();
+        }
+    })?;
+    bar.finish_and_clear();
+    let s = &out.summary;
+    println!(
+        "simulate {}: {} fluid + {} wall particles from {}, {} steps to t = {:.4} s in {:.1} s ({:.3e} particle-steps/s)",
+        s.case, s.particles.fluid, s.particles.wall, s.initial_layout, s.steps, s.sim_time_s, s.wall_time_s,
+        s.particle_steps_per_s
+    );
+    println!(
+        "  CG iterations mean {:.1} max {}, escaped {}, {} snapshots{}",
+        s.solver.mean_iterations,
+        s.solver.max_iterations,
+        s.escaped,
+        s.snapshots,
+        s.front.map(|t| format!(", front at the far wall at {t:.4} s")).unwrap_or_default()
+    );
+    for (name, f) in &s.probes {
+        println!(
+            "  {name}: peak {:.4e} {} at {:.4} s, first rise {}",
+            f.peak_pa,
+            f.units,
+            f.peak_time_s,
+            f.first_rise_time_s.map(|t| format!("{t:.4} s")).unwrap_or_else(|| "none".into())
+        );
+    }
+    println!("  wrote {}/run.h5, run.xdmf, probes.csv, simulate.json", dir.display());
+    if let Some(e) = &out.error {
+        bail!("the run stopped at t = {:.4} s: {e} (everything up to it is in {}/run.h5)", s.sim_time_s, dir.display());
+    }
+    if s.interrupted {
+        eprintln!("interrupted at t = {:.4} s; the archive holds everything up to it", s.sim_time_s);
+        std::process::exit(130);
+    }
+    Ok(())
+}

@@ -1,0 +1,408 @@
+//! The dam break (section 4.2 of Hibi et al.): from the settled still-water layout (or the lattice), the
+//! gate opens by its lift law and the run is archived as it goes — snapshots at the case's interval, every
+//! probe and diagnostic at every step, `probes.csv` beside the archive — so that an interrupted run (Ctrl-C,
+//! a kill, an instability) keeps everything computed up to its last flush.
+
+use crate::appendable::{create_probe_series, AppendableSeries, SeriesOptions};
+use crate::archive::{ArchiveError, ArchiveWriter, Provenance};
+use crate::case::{Case, LiftLaw};
+use crate::probes::{Probe, ProbeSet};
+use crate::relax::{ParticleCounts, TimeSplit};
+use crate::scene::{Kind, Scene};
+use crate::sim::{Params, SimError, Simulation, StepReport};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum SimulateError {
+    #[error("{path} exists already: pass --force to replace it, or -o DIR to write elsewhere")]
+    Exists { path: String },
+    #[error(
+        "relax file {path} does not match the case: {what} differ; run `fvp relax` on this case, or pass \
+         the matching --from file"
+    )]
+    Mismatch { path: String, what: String },
+    #[error("relax file {path}: {message}")]
+    BadRelax { path: String, message: String },
+    #[error(transparent)]
+    Archive(#[from] ArchiveError),
+    #[error("cannot write {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("cannot index the archive for ParaView: {0}")]
+    Xdmf(String),
+}
+
+/// Where a run reads and writes.
+#[derive(Debug, Clone)]
+pub struct SimulateOptions {
+    pub out_dir: PathBuf,
+    /// The relax file to start from; `None` starts from the lattice.
+    pub from: Option<PathBuf>,
+    /// Replace an existing run.h5.
+    pub force: bool,
+}
+
+/// Peak and first rise of a probe's series.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProbeFigures {
+    /// Largest value (Pa for a pressure sensor, m for gauges and the front).
+    pub peak_pa: f64,
+    pub peak_time_s: f64,
+    /// First time the value exceeds 10 % of its peak (None if the probe stayed at or below 0).
+    pub first_rise_time_s: Option<f64>,
+    pub units: String,
+}
+
+/// simulate.json (DESIGN.md, "Stage summaries").
+#[derive(Debug, Clone, Serialize)]
+pub struct SimulateSummary {
+    pub case: String,
+    pub dimension: u8,
+    pub spacing_m: f64,
+    pub tank_snapped_m: [f64; 3],
+    /// "relax file PATH (sha256 ...)" or "lattice".
+    pub initial_layout: String,
+    pub gate: String,
+    pub particles: ParticleCounts,
+    pub steps: u64,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    /// (fluid + active wall particles) x steps / wall time.
+    pub particle_steps_per_s: f64,
+    pub fluid_particle_steps_per_s: f64,
+    pub solver: SolverFigures,
+    pub dt: DtFigures,
+    pub escaped: usize,
+    pub probes: BTreeMap<String, ProbeFigures>,
+    /// Time the surge front reached the far wall (within one spacing), s.
+    pub front: Option<f64>,
+    pub snapshots: usize,
+    pub interrupted: bool,
+    pub error: Option<String>,
+    pub time_split: TimeSplit,
+    pub threads: usize,
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct SolverFigures {
+    pub mean_iterations: f64,
+    pub max_iterations: usize,
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct DtFigures {
+    pub min_s: f64,
+    pub max_s: f64,
+}
+
+/// The outcome of a run: its summary and, if it stopped early, why.
+pub struct SimulateOutcome {
+    pub summary: SimulateSummary,
+    pub error: Option<SimError>,
+}
+
+/// Geometry of a case, for comparing a relax file with the case it is used for.
+fn geometry_signature(c: &Case) -> Vec<(&'static str, String)> {
+    let gate = c.gate.as_ref().map(|g| (g.x_m, g.height_m, g.layers));
+    vec![
+        ("dimension", format!("{:?}", c.dimension)),
+        ("particles", format!("{:?}", c.particles)),
+        ("tank", format!("{:?}", c.tank)),
+        ("water blocks", format!("{:?}", c.water)),
+        ("obstacles", format!("{:?}", c.obstacles)),
+        ("gate position", format!("{gate:?}")),
+        ("fluid", format!("{:?}", c.fluid)),
+    ]
+}
+
+/// Loads the settled layout of a relax file made for the same geometry.
+fn load_relaxed(case: &Case, path: &Path, scene: &mut Scene) -> Result<String, SimulateError> {
+    let ps = path.display().to_string();
+    let contents = crate::archive::inspect(path)?;
+    if contents.format != "fvp-relax" || contents.steps.is_empty() {
+        return Err(SimulateError::BadRelax {
+            path: ps,
+            message: format!("format {:?} with {} steps: not a relax file", contents.format, contents.steps.len()),
+        });
+    }
+    let theirs = Case::parse(&contents.case_text, &ps).map_err(|e| SimulateError::BadRelax {
+        path: ps.clone(),
+        message: format!("its case does not parse: {e}"),
+    })?;
+    let diff: Vec<&str> = geometry_signature(case)
+        .into_iter()
+        .zip(geometry_signature(&theirs))
+        .filter(|(a, b)| a.1 != b.1)
+        .map(|(a, _)| a.0)
+        .collect();
+    if !diff.is_empty() {
+        return Err(SimulateError::Mismatch {
+            path: ps,
+            what: diff.join(", "),
+        });
+    }
+    let last = contents.steps.len() - 1;
+    scene.particles = crate::archive::read_particles(path, last)?;
+    let hash = crate::archive::file_hash(path).map_err(|e| SimulateError::Io {
+        path: ps.clone(),
+        source: e,
+    })?;
+    Ok(hash)
+}
+
+/// Runs the dam break of `case`; `stop` ends it early (Ctrl-C) with everything written.
+pub fn simulate(
+    case: &Case,
+    case_text: &str,
+    opts: &SimulateOptions,
+    stop: &AtomicBool,
+    mut on_step: impl FnMut(&StepReport, &Simulation),
+) -> Result<SimulateOutcome, SimulateError> {
+    let start = Instant::now();
+    let h5 = opts.out_dir.join("run.h5");
+    if h5.exists() && !opts.force {
+        return Err(SimulateError::Exists {
+            path: h5.display().to_string(),
+        });
+    }
+    let io = |p: &Path| {
+        let path = p.display().to_string();
+        move |source| SimulateError::Io { path, source }
+    };
+    std::fs::create_dir_all(&opts.out_dir).map_err(io(&opts.out_dir))?;
+    let mut scene = Scene::build(case);
+    let (initial_layout, parent) = match &opts.from {
+        Some(p) => {
+            let hash = load_relaxed(case, p, &mut scene)?;
+            (
+                format!("relax file {} (sha256 {hash})", p.display()),
+                Some((p.display().to_string(), hash)),
+            )
+        }
+        None => ("lattice (no relax file)".to_string(), None),
+    };
+    // The gate: removed at once, or lifted by its law.
+    let gate = case.gate.clone();
+    let gate_desc = match &gate {
+        None => "none".to_string(),
+        Some(g) => format!("{:?}", g.lift_law).to_lowercase(),
+    };
+    if matches!(gate.as_ref().map(|g| g.lift_law), Some(LiftLaw::Instant)) {
+        let keep: Vec<bool> = scene.particles.kind.iter().map(|k| *k != Kind::Gate).collect();
+        scene.particles.retain(&keep);
+    }
+    let gate_top = gate
+        .as_ref()
+        .map(|g| g.height_m.unwrap_or(case.tank.height_m))
+        .unwrap_or(0.0);
+    let probes: Vec<Probe> = case.probes_snapped(scene.snapped);
+    let params = Params::from_case(case);
+    let geometry = params.geometry;
+    let mut sim = Simulation::new(params, scene);
+    let mut probe_set = ProbeSet::new(probes.clone(), &sim.scene.particles, &geometry);
+
+    // The archive, written as the run goes.
+    let tmp_name = h5.clone();
+    let prov = Provenance::here(parent);
+    let mut w = ArchiveWriter::create(&tmp_name, "fvp-run", case.dimension.into(), case_text, &prov)?;
+    w.write_static(&sim.scene.particles, false)?;
+    let moving = |k: Kind| k == Kind::Fluid || k == Kind::Gate;
+    w.write_step(0.0, 0, 0.0, &sim.scene.particles, moving)?;
+    let series_opts = SeriesOptions::default();
+    let mut probe_series: Vec<AppendableSeries> = probes
+        .iter()
+        .map(|p| create_probe_series(w.file(), p, &series_opts))
+        .collect::<Result<_, _>>()?;
+    let series_group = w
+        .file()
+        .create_group("series")
+        .map_err(|e| ArchiveError::Hdf5 {
+            path: h5.display().to_string(),
+            source: e,
+        })?;
+    let mut diag = AppendableSeries::create(
+        &series_group,
+        &[
+            ("time", "s"),
+            ("dt", "s"),
+            ("solver_iterations", "1"),
+            ("solver_residual", "1"),
+            ("kinetic_energy", "J"),
+            ("max_speed", "m/s"),
+            ("active_walls", "1"),
+        ],
+        &series_opts,
+    )?;
+    let csv_path = opts.out_dir.join("probes.csv");
+    let mut csv = std::io::BufWriter::new(std::fs::File::create(&csv_path).map_err(io(&csv_path))?);
+    let header: Vec<String> = std::iter::once("time_s".to_string())
+        .chain(probes.iter().map(|p| format!("{}_{}", p.name(), p.units().replace('/', "p"))))
+        .collect();
+    writeln!(csv, "{}", header.join(",")).map_err(io(&csv_path))?;
+
+    let mut values = Vec::new();
+    let mut history: Vec<Vec<(f64, f64)>> = vec![Vec::new(); probes.len()];
+    let (mut its, mut max_its, mut dt_min, mut dt_max) = (0usize, 0usize, f64::MAX, 0.0f64);
+    let mut next_snapshot = case.simulate.snapshot_interval_s;
+    let end = case.simulate.end_time_s;
+    let mut error = None;
+    let mut interrupted = false;
+    let mut gate_present = gate.as_ref().is_some_and(|g| g.lift_law != LiftLaw::Instant);
+    let flush = |w: &ArchiveWriter,
+                 ps: &mut Vec<AppendableSeries>,
+                 diag: &mut AppendableSeries,
+                 csv: &mut std::io::BufWriter<std::fs::File>|
+     -> Result<(), SimulateError> {
+        for s in ps.iter_mut() {
+            s.flush()?;
+        }
+        diag.flush()?;
+        csv.flush().map_err(|e| SimulateError::Io {
+            path: "probes.csv".into(),
+            source: e,
+        })?;
+        w.file().flush().map_err(|e| ArchiveError::Hdf5 {
+            path: "run.h5".into(),
+            source: e,
+        })?;
+        Ok(())
+    };
+    while sim.time < end - 1e-12 {
+        if stop.load(Ordering::Relaxed) {
+            interrupted = true;
+            break;
+        }
+        if let (Some(g), true) = (&gate, gate_present) {
+            let (lift, speed) = g.lift(sim.time);
+            sim.gate_velocity = [0.0, 0.0, speed];
+            if lift > gate_top + geometry.re {
+                // Fully out of the water's reach: the gate leaves the scene.
+                let keep: Vec<bool> = sim.scene.particles.kind.iter().map(|k| *k != Kind::Gate).collect();
+                sim.scene.particles.retain(&keep);
+                gate_present = false;
+            }
+        }
+        let rep = match sim.step() {
+            Ok(r) => r,
+            Err(e) => {
+                error = Some(e);
+                break;
+            }
+        };
+        its += rep.pressure.iterations;
+        max_its = max_its.max(rep.pressure.iterations);
+        dt_min = dt_min.min(rep.dt);
+        dt_max = dt_max.max(rep.dt);
+        probe_set.measure_into(&sim.scene.particles, &mut values);
+        let mut line = format!("{:.7}", rep.time);
+        for (k, v) in values.iter().enumerate() {
+            probe_series[k].append(&[rep.time, *v])?;
+            history[k].push((rep.time, *v));
+            line.push_str(&format!(",{v:.6e}"));
+        }
+        writeln!(csv, "{line}").map_err(io(&csv_path))?;
+        diag.append(&[
+            rep.time,
+            rep.dt,
+            rep.pressure.iterations as f64,
+            rep.pressure.residual,
+            rep.kinetic_energy,
+            rep.max_speed,
+            rep.active_walls as f64,
+        ])?;
+        if rep.time >= next_snapshot - 1e-9 {
+            w.write_step(rep.time, rep.step, rep.dt, &sim.scene.particles, moving)?;
+            next_snapshot += case.simulate.snapshot_interval_s;
+            flush(&w, &mut probe_series, &mut diag, &mut csv)?;
+        }
+        on_step(&rep, &sim);
+    }
+    // The last state is a snapshot too, unless it was just written.
+    if w.steps_written() == 0 || sim.steps > 0 && next_snapshot - case.simulate.snapshot_interval_s < sim.time - 1e-9 {
+        w.write_step(sim.time, sim.steps, sim.params.time.dt_s, &sim.scene.particles, moving)?;
+    }
+    flush(&w, &mut probe_series, &mut diag, &mut csv)?;
+    let snapshots = w.steps_written();
+    drop(probe_series);
+    drop(diag);
+    drop(w);
+    crate::xdmf::write_xdmf_for_archive(&h5, &opts.out_dir.join("run.xdmf"))
+        .map_err(|e| SimulateError::Xdmf(e.to_string()))?;
+
+    let wall = start.elapsed().as_secs_f64();
+    let p = &sim.scene.particles;
+    let fluid = p.fluid_count();
+    let outside = (0..p.len())
+        .filter(|&i| p.kind[i].is_fluid() && !sim.scene.in_tank(&p.pos[i]))
+        .count();
+    let mut figures = BTreeMap::new();
+    let mut front = None;
+    for (k, probe) in probes.iter().enumerate() {
+        let h = &history[k];
+        let (peak_time, peak) = h.iter().fold((0.0, f64::MIN), |a, &(t, v)| if v > a.1 { (t, v) } else { a });
+        let first = if peak > 0.0 {
+            h.iter().find(|&&(_, v)| v > 0.1 * peak).map(|&(t, _)| t)
+        } else {
+            None
+        };
+        if let Probe::Front(f) = probe {
+            let reach = sim.scene.snapped[0] - f.origin_m.unwrap_or(0.0) - geometry.spacing;
+            front = front.or(h.iter().find(|&&(_, v)| v >= reach).map(|&(t, _)| t));
+        }
+        figures.insert(
+            probe.name().to_string(),
+            ProbeFigures {
+                peak_pa: if h.is_empty() { 0.0 } else { peak },
+                peak_time_s: peak_time,
+                first_rise_time_s: first,
+                units: probe.units().to_string(),
+            },
+        );
+    }
+    let steps = sim.steps;
+    let summary = SimulateSummary {
+        case: case.name.clone(),
+        dimension: case.dimension.into(),
+        spacing_m: geometry.spacing,
+        tank_snapped_m: sim.scene.snapped,
+        initial_layout,
+        gate: gate_desc,
+        particles: ParticleCounts {
+            fluid,
+            wall: p.len() - fluid,
+        },
+        steps,
+        sim_time_s: sim.time,
+        wall_time_s: wall,
+        particle_steps_per_s: sim.unknown_steps as f64 / wall,
+        fluid_particle_steps_per_s: sim.fluid_steps as f64 / wall,
+        solver: SolverFigures {
+            mean_iterations: its as f64 / steps.max(1) as f64,
+            max_iterations: max_its,
+        },
+        dt: DtFigures {
+            min_s: if steps > 0 { dt_min } else { 0.0 },
+            max_s: dt_max,
+        },
+        escaped: sim.escaped + outside,
+        probes: figures,
+        front,
+        snapshots,
+        interrupted,
+        error: error.as_ref().map(|e| e.to_string()),
+        time_split: TimeSplit::of(&sim.times),
+        threads: rayon::current_num_threads(),
+    };
+    let json = opts.out_dir.join("simulate.json");
+    let text = serde_json::to_string_pretty(&summary).expect("summary serialises") + "\n";
+    std::fs::write(&json, text).map_err(io(&json))?;
+    Ok(SimulateOutcome { summary, error })
+}
