@@ -36,7 +36,8 @@ fn main() -> anyhow::Result<()> {
             }
         }
     }
-    let mass = p.fluid_count() as f64 * case.fluid.density_kgpm3 * if three { d * d * d } else { d * d };
+    let mass =
+        p.fluid_count() as f64 * case.fluid.density_kgpm3 * if three { d * d * d } else { d * d };
     let mut sim = Simulation::new(Params::from_case(&case), scene);
     let mut next = 0.0;
     while sim.time < end - 1e-12 {

@@ -706,11 +706,21 @@ impl Case {
                         return Err(bad(
                             "gate.lift_m",
                             format!("{} values", zs.len()),
-                            &format!("needs as many values as lift_time_s ({}), at least 2", ts.len()),
+                            &format!(
+                                "needs as many values as lift_time_s ({}), at least 2",
+                                ts.len()
+                            ),
                         ));
                     }
-                    if ts[0] != 0.0 || ts.windows(2).any(|w| !(w[1] > w[0])) || ts.iter().any(|t| !t.is_finite()) {
-                        return Err(bad("gate.lift_time_s", format!("{ts:?}"), "must start at 0 and increase"));
+                    if ts[0] != 0.0
+                        || ts.windows(2).any(|w| !(w[1] > w[0]))
+                        || ts.iter().any(|t| !t.is_finite())
+                    {
+                        return Err(bad(
+                            "gate.lift_time_s",
+                            format!("{ts:?}"),
+                            "must start at 0 and increase",
+                        ));
                     }
                     if zs.iter().any(|z| !z.is_finite()) {
                         return Err(bad("gate.lift_m", format!("{zs:?}"), "must be finite"));
@@ -759,7 +769,10 @@ impl Case {
             ));
         }
         positive("simulate.end_time_s", self.simulate.end_time_s)?;
-        positive("simulate.snapshot_interval_s", self.simulate.snapshot_interval_s)?;
+        positive(
+            "simulate.snapshot_interval_s",
+            self.simulate.snapshot_interval_s,
+        )?;
         // Probes may name the tank's faces as given or as snapped to the lattice (see Case::probes_snapped).
         let snap = |l: f64| (l / d).round().max(1.0) * d;
         let outer = [
@@ -770,11 +783,13 @@ impl Case {
             },
             snap(self.tank.height_m).max(self.tank.height_m),
         ];
-        crate::probes::validate(&self.probes, outer, self.dimension).map_err(|e| CaseError::Invalid {
-            path: origin.to_string(),
-            key: "probe".into(),
-            value: String::new(),
-            why: e.to_string(),
+        crate::probes::validate(&self.probes, outer, self.dimension).map_err(|e| {
+            CaseError::Invalid {
+                path: origin.to_string(),
+                key: "probe".into(),
+                value: String::new(),
+                why: e.to_string(),
+            }
         })?;
         positive("relax.end_time_s", self.relax.end_time_s)?;
         in_range(

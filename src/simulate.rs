@@ -130,7 +130,11 @@ fn load_relaxed(case: &Case, path: &Path, scene: &mut Scene) -> Result<String, S
     if contents.format != "fvp-relax" || contents.steps.is_empty() {
         return Err(SimulateError::BadRelax {
             path: ps,
-            message: format!("format {:?} with {} steps: not a relax file", contents.format, contents.steps.len()),
+            message: format!(
+                "format {:?} with {} steps: not a relax file",
+                contents.format,
+                contents.steps.len()
+            ),
         });
     }
     let theirs = Case::parse(&contents.case_text, &ps).map_err(|e| SimulateError::BadRelax {
@@ -196,7 +200,12 @@ pub fn simulate(
         Some(g) => format!("{:?}", g.lift_law).to_lowercase(),
     };
     if matches!(gate.as_ref().map(|g| g.lift_law), Some(LiftLaw::Instant)) {
-        let keep: Vec<bool> = scene.particles.kind.iter().map(|k| *k != Kind::Gate).collect();
+        let keep: Vec<bool> = scene
+            .particles
+            .kind
+            .iter()
+            .map(|k| *k != Kind::Gate)
+            .collect();
         scene.particles.retain(&keep);
     }
     let gate_top = gate
@@ -212,7 +221,13 @@ pub fn simulate(
     // The archive, written as the run goes.
     let tmp_name = h5.clone();
     let prov = Provenance::here(parent);
-    let mut w = ArchiveWriter::create(&tmp_name, "fvp-run", case.dimension.into(), case_text, &prov)?;
+    let mut w = ArchiveWriter::create(
+        &tmp_name,
+        "fvp-run",
+        case.dimension.into(),
+        case_text,
+        &prov,
+    )?;
     w.write_static(&sim.scene.particles, false)?;
     let moving = |k: Kind| k == Kind::Fluid || k == Kind::Gate;
     w.write_step(0.0, 0, 0.0, &sim.scene.particles, moving)?;
@@ -244,7 +259,11 @@ pub fn simulate(
     let csv_path = opts.out_dir.join("probes.csv");
     let mut csv = std::io::BufWriter::new(std::fs::File::create(&csv_path).map_err(io(&csv_path))?);
     let header: Vec<String> = std::iter::once("time_s".to_string())
-        .chain(probes.iter().map(|p| format!("{}_{}", p.name(), p.units().replace('/', "p"))))
+        .chain(
+            probes
+                .iter()
+                .map(|p| format!("{}_{}", p.name(), p.units().replace('/', "p"))),
+        )
         .collect();
     writeln!(csv, "{}", header.join(",")).map_err(io(&csv_path))?;
 
@@ -255,7 +274,9 @@ pub fn simulate(
     let end = case.simulate.end_time_s;
     let mut error = None;
     let mut interrupted = false;
-    let mut gate_present = gate.as_ref().is_some_and(|g| g.lift_law != LiftLaw::Instant);
+    let mut gate_present = gate
+        .as_ref()
+        .is_some_and(|g| g.lift_law != LiftLaw::Instant);
     let flush = |w: &ArchiveWriter,
                  ps: &mut Vec<AppendableSeries>,
                  diag: &mut AppendableSeries,
@@ -285,7 +306,13 @@ pub fn simulate(
             sim.gate_velocity = [0.0, 0.0, speed];
             if lift > gate_top + geometry.re {
                 // Fully out of the water's reach: the gate leaves the scene.
-                let keep: Vec<bool> = sim.scene.particles.kind.iter().map(|k| *k != Kind::Gate).collect();
+                let keep: Vec<bool> = sim
+                    .scene
+                    .particles
+                    .kind
+                    .iter()
+                    .map(|k| *k != Kind::Gate)
+                    .collect();
                 sim.scene.particles.retain(&keep);
                 gate_present = false;
             }
@@ -326,8 +353,16 @@ pub fn simulate(
         on_step(&rep, &sim);
     }
     // The last state is a snapshot too, unless it was just written.
-    if w.steps_written() == 0 || sim.steps > 0 && next_snapshot - case.simulate.snapshot_interval_s < sim.time - 1e-9 {
-        w.write_step(sim.time, sim.steps, sim.params.time.dt_s, &sim.scene.particles, moving)?;
+    if w.steps_written() == 0
+        || sim.steps > 0 && next_snapshot - case.simulate.snapshot_interval_s < sim.time - 1e-9
+    {
+        w.write_step(
+            sim.time,
+            sim.steps,
+            sim.params.time.dt_s,
+            &sim.scene.particles,
+            moving,
+        )?;
     }
     flush(&w, &mut probe_series, &mut diag, &mut csv)?;
     let snapshots = w.steps_written();
@@ -347,7 +382,10 @@ pub fn simulate(
     let mut front = None;
     for (k, probe) in probes.iter().enumerate() {
         let h = &history[k];
-        let (peak_time, peak) = h.iter().fold((0.0, f64::MIN), |a, &(t, v)| if v > a.1 { (t, v) } else { a });
+        let (peak_time, peak) = h.iter().fold(
+            (0.0, f64::MIN),
+            |a, &(t, v)| if v > a.1 { (t, v) } else { a },
+        );
         let first = if peak > 0.0 {
             h.iter().find(|&&(_, v)| v > 0.1 * peak).map(|&(t, _)| t)
         } else {

@@ -3,4 +3,5 @@ mod integration {
     mod analysis;
     mod archive_io;
     mod relax;
+    mod simulate;
 }

@@ -25,7 +25,10 @@ pub struct SimulateArgs {
 
 pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
     let (case, text) = Case::load(&a.case)?;
-    let dir = a.out.clone().unwrap_or_else(|| Path::new("runs").join(&case.name));
+    let dir = a
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(&case.name));
     let from = a.from.clone().or_else(|| {
         let p = dir.join("relax.h5");
         p.exists().then_some(p)
@@ -34,7 +37,8 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
     {
         let stop = stop.clone();
         // Ctrl-C ends the run after the current step, with every file complete.
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)).context("cannot install the Ctrl-C handler")?;
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("cannot install the Ctrl-C handler")?;
     }
     let end = case.simulate.end_time_s;
     let bar = ProgressBar::new((end * 1e4).round() as u64);
@@ -76,7 +80,9 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         s.solver.max_iterations,
         s.escaped,
         s.snapshots,
-        s.front.map(|t| format!(", front at the far wall at {t:.4} s")).unwrap_or_default()
+        s.front
+            .map(|t| format!(", front at the far wall at {t:.4} s"))
+            .unwrap_or_default()
     );
     for (name, f) in &s.probes {
         println!(
@@ -84,15 +90,27 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
             f.peak_pa,
             f.units,
             f.peak_time_s,
-            f.first_rise_time_s.map(|t| format!("{t:.4} s")).unwrap_or_else(|| "none".into())
+            f.first_rise_time_s
+                .map(|t| format!("{t:.4} s"))
+                .unwrap_or_else(|| "none".into())
         );
     }
-    println!("  wrote {}/run.h5, run.xdmf, probes.csv, simulate.json", dir.display());
+    println!(
+        "  wrote {}/run.h5, run.xdmf, probes.csv, simulate.json",
+        dir.display()
+    );
     if let Some(e) = &out.error {
-        bail!("the run stopped at t = {:.4} s: {e} (everything up to it is in {}/run.h5)", s.sim_time_s, dir.display());
+        bail!(
+            "the run stopped at t = {:.4} s: {e} (everything up to it is in {}/run.h5)",
+            s.sim_time_s,
+            dir.display()
+        );
     }
     if s.interrupted {
-        eprintln!("interrupted at t = {:.4} s; the archive holds everything up to it", s.sim_time_s);
+        eprintln!(
+            "interrupted at t = {:.4} s; the archive holds everything up to it",
+            s.sim_time_s
+        );
         std::process::exit(130);
     }
     Ok(())

@@ -1,0 +1,296 @@
+//! The simulate stage end to end on a small 2D dam break: the archive, probes.csv, simulate.json and
+//! run.xdmf hold what the contracts say; an existing run is not overwritten; a relax file of another
+//! geometry is refused; a run killed with SIGKILL leaves a readable archive. The case clips negative
+//! pressures (METHOD.md section 6): in paper mode this coarse 2D surge blows up at the wall impact.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+const CASE: &str = r#"
+name = "small_dam_break"
+dimension = 2
+[particles]
+spacing_m = 0.02
+[tank]
+length_m = 0.6
+height_m = 0.4
+[[water]]
+x_m = [0.0, 0.2]
+z_m = [0.0, 0.2]
+[gate]
+x_m = 0.2
+lift_law = "constant_speed"
+lift_speed_mps = 2.0
+[method]
+clip_negative_pressure = true
+[relax]
+min_time_s = 0.05
+end_time_s = 0.1
+kinetic_energy_jpkg = 1.0
+pressure_change_rel = 1.0
+[simulate]
+end_time_s = 0.4
+snapshot_interval_s = 0.05
+[[probe]]
+kind = "pressure"
+name = "wall_low"
+centre_m = [0.6, 0.0, 0.02]
+normal = [-1.0, 0.0, 0.0]
+diameter_m = 0.01
+[[probe]]
+kind = "level"
+name = "gauge"
+x_m = 0.1
+[[probe]]
+kind = "front"
+name = "front"
+"#;
+
+fn fvp() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_fvp"))
+}
+
+fn write_case(dir: &Path, text: &str) -> std::path::PathBuf {
+    let p = dir.join("case.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn dam_break_writes_its_archive_and_summaries() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(dir.path(), CASE);
+    let out = dir.path().join("run");
+    let relax = fvp()
+        .arg("relax")
+        .arg(&case)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        relax.status.success(),
+        "{}",
+        String::from_utf8_lossy(&relax.stderr)
+    );
+    let res = fvp()
+        .arg("simulate")
+        .arg(&case)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        res.status.success(),
+        "simulate failed: {}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("simulate.json")).unwrap()).unwrap();
+    // Started from the relax file of the same folder.
+    assert!(
+        s["initial_layout"]
+            .as_str()
+            .unwrap()
+            .starts_with("relax file"),
+        "{}",
+        s["initial_layout"]
+    );
+    let steps = s["steps"].as_u64().unwrap();
+    assert_eq!(steps, 4000);
+    assert!((s["sim_time_s"].as_f64().unwrap() - 0.4).abs() < 1e-9);
+    assert_eq!(s["escaped"].as_u64(), Some(0));
+    for key in [
+        "particle_steps_per_s",
+        "fluid_particle_steps_per_s",
+        "wall_time_s",
+    ] {
+        assert!(s[key].as_f64().unwrap() > 0.0, "{key}");
+    }
+    assert!(s["solver"]["mean_iterations"].as_f64().unwrap() > 0.0);
+    assert_eq!(s["dt"]["min_s"].as_f64(), Some(1e-4));
+    // The surge reaches the far wall (0.4 m from the gate) well inside 0.4 s: the shallow-water front
+    // speed 2 sqrt(g H) = 2.8 m/s bounds it from below at 0.14 s.
+    let front = s["front"].as_f64().expect("the front reached the far wall");
+    assert!(front > 0.14 && front < 0.4, "front arrival at {front} s");
+    // The wall sensor sees the impact when the surge arrives, with a peak of the order of rho g H or
+    // more. The front tracker follows the main body, whose far end reaches the wall a little after the
+    // first (thin) tip that the sensor feels.
+    let p = &s["probes"]["wall_low"];
+    let rise = p["first_rise_time_s"].as_f64().unwrap();
+    assert!(rise > 0.14 && rise < 0.4, "sensor rises at {rise} s");
+    assert!(
+        (front - rise).abs() < 0.08,
+        "sensor rises at {rise} s, front at {front} s"
+    );
+    assert!(p["peak_pa"].as_f64().unwrap() > 0.5 * 1000.0 * 9.81 * 0.2);
+    // The gauge in the reservoir starts at the water depth (+ D/2 of the lattice) and falls.
+    let csv = std::fs::read_to_string(out.join("probes.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    assert_eq!(header, "time_s,wall_low_Pa,gauge_m,front_m");
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len() as u64, steps);
+    assert!(
+        (rows[0][2] - 0.2).abs() < 0.03,
+        "gauge at start {}",
+        rows[0][2]
+    );
+    assert!(
+        rows.last().unwrap()[2] < 0.15,
+        "gauge at the end {}",
+        rows.last().unwrap()[2]
+    );
+    // The archive: 1 + 8 snapshots, probe series as long as the run, the case text as given.
+    let c = fvp::archive::inspect(&out.join("run.h5")).unwrap();
+    assert_eq!(c.format, "fvp-run");
+    assert_eq!(c.case_text, CASE);
+    assert_eq!(c.steps.len(), 9, "{:?}", c.steps);
+    assert!((c.steps[8].0 - 0.4).abs() < 1e-6);
+    let f = hdf5::File::open(out.join("run.h5")).unwrap();
+    let t = f
+        .dataset("probes/wall_low/time")
+        .unwrap()
+        .read_raw::<f64>()
+        .unwrap();
+    let v = f
+        .dataset("probes/wall_low/value")
+        .unwrap()
+        .read_raw::<f64>()
+        .unwrap();
+    assert_eq!(t.len() as u64, steps);
+    assert_eq!(v.len(), t.len());
+    for (k, row) in rows.iter().enumerate().step_by(97) {
+        assert!(
+            (row[1] - v[k]).abs() <= 1e-5 * v[k].abs().max(1.0),
+            "csv and archive differ at row {k}"
+        );
+    }
+    let its = f
+        .dataset("series/solver_iterations")
+        .unwrap()
+        .read_raw::<f64>()
+        .unwrap();
+    assert_eq!(its.len() as u64, steps);
+    // The XDMF index names only datasets the archive holds.
+    let xml = std::fs::read_to_string(out.join("run.xdmf")).unwrap();
+    let refs = fvp::xdmf::referenced_datasets(&xml).unwrap();
+    assert!(!refs.is_empty());
+    for r in refs {
+        assert!(
+            f.dataset(&r.path).is_ok(),
+            "run.xdmf names {} which run.h5 lacks",
+            r.path
+        );
+    }
+    // No overwrite without --force.
+    let again = fvp()
+        .arg("simulate")
+        .arg(&case)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+}
+
+#[test]
+fn relax_file_of_another_geometry_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(dir.path(), CASE);
+    let out = dir.path().join("a");
+    assert!(fvp()
+        .arg("relax")
+        .arg(&case)
+        .arg("-o")
+        .arg(&out)
+        .status()
+        .unwrap()
+        .success());
+    let other = dir.path().join("other.toml");
+    std::fs::write(
+        &other,
+        CASE.replace("x_m = [0.0, 0.2]", "x_m = [0.0, 0.24]"),
+    )
+    .unwrap();
+    let res = fvp()
+        .arg("simulate")
+        .arg(&other)
+        .arg("--from")
+        .arg(out.join("relax.h5"))
+        .arg("-o")
+        .arg(dir.path().join("b"))
+        .output()
+        .unwrap();
+    assert!(!res.status.success());
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert!(
+        err.contains("water blocks") && err.contains("does not match"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_killed_run_leaves_every_complete_snapshot_readable() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(
+        dir.path(),
+        &CASE.replace(
+            "end_time_s = 0.4\nsnapshot_interval_s = 0.05",
+            "end_time_s = 5.0\nsnapshot_interval_s = 0.01",
+        ),
+    );
+    let out = dir.path().join("run");
+    let mut child = fvp()
+        .arg("simulate")
+        .arg(&case)
+        .arg("-o")
+        .arg(&out)
+        .spawn()
+        .unwrap();
+    // Wait until probes.csv has passed a few snapshots' worth of rows (0.05 s = 500 steps), then kill.
+    let start = Instant::now();
+    loop {
+        let rows = std::fs::read_to_string(out.join("probes.csv"))
+            .map(|s| s.lines().count())
+            .unwrap_or(0);
+        if rows > 600 {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the run made no progress"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let c = fvp::archive::inspect(&out.join("run.h5")).unwrap();
+    assert!(
+        c.steps.len() >= 5,
+        "only {} snapshots survived",
+        c.steps.len()
+    );
+    for k in 0..c.steps.len() {
+        let p = fvp::archive::read_particles(&out.join("run.h5"), k).unwrap();
+        assert!(p.fluid_count() > 0);
+        assert!(p.pressure.iter().all(|v| v.is_finite()));
+    }
+    let f = hdf5::File::open(out.join("run.h5")).unwrap();
+    let t = f
+        .dataset("probes/front/time")
+        .unwrap()
+        .read_raw::<f64>()
+        .unwrap();
+    // Every probe value up to the last complete snapshot was flushed with it.
+    let last = c.steps.last().unwrap().0;
+    assert!(
+        t.last().copied().unwrap_or(0.0) >= last - 1e-9,
+        "probe series end at {:?}, last snapshot {last}",
+        t.last()
+    );
+}
