@@ -713,7 +713,7 @@ impl Case {
                         ));
                     }
                     if ts[0] != 0.0
-                        || ts.windows(2).any(|w| !(w[1] > w[0]))
+                        || ts.windows(2).any(|w| w[1] <= w[0] || w[1].is_nan())
                         || ts.iter().any(|t| !t.is_finite())
                     {
                         return Err(bad(
