@@ -179,6 +179,37 @@ impl ArchiveWriter {
         f.flush()
     }
 
+    /// Reopens an archive to continue it (`--resume`): half-written `incomplete_*` step groups are
+    /// removed and numbering continues after the last complete `/Step#N`. Returns the writer and the
+    /// complete steps (TimeValue, step, particles).
+    pub fn open_append(
+        path: &Path,
+    ) -> Result<(ArchiveWriter, Vec<(f64, i64, usize)>), ArchiveError> {
+        init_hdf5();
+        let contents = inspect(path)?;
+        let p = path.display().to_string();
+        let file = hdf5::File::open_rw(path).map_err(|e| ArchiveError::Hdf5 {
+            path: p.clone(),
+            source: e,
+        })?;
+        let w = ArchiveWriter {
+            file,
+            path: p,
+            steps: contents.steps.len(),
+        };
+        let names = w.file.member_names().map_err(w.err())?;
+        for n in names.iter().filter(|n| n.starts_with("incomplete_")) {
+            w.file.unlink(n).map_err(w.err())?;
+        }
+        // A step numbered past a gap is not complete in order: drop it too.
+        let mut k = contents.steps.len();
+        while w.file.link_exists(&format!("Step#{k}")) {
+            w.file.unlink(&format!("Step#{k}")).map_err(w.err())?;
+            k += 1;
+        }
+        Ok((w, contents.steps))
+    }
+
     /// Writes the fixed particles (walls, obstacles; and the gate when `with_gate`) once, in `/static`.
     pub fn write_static(&self, p: &Particles, with_gate: bool) -> Result<(), ArchiveError> {
         let sel: Vec<usize> = (0..p.len())

@@ -38,6 +38,8 @@ pub enum SimulateError {
     },
     #[error("cannot index the archive for ParaView: {0}")]
     Xdmf(String),
+    #[error("cannot resume {path}: {why}")]
+    Resume { path: String, why: String },
 }
 
 /// Where a run reads and writes.
@@ -48,6 +50,8 @@ pub struct SimulateOptions {
     pub from: Option<PathBuf>,
     /// Replace an existing run.h5.
     pub force: bool,
+    /// Continue the run in the folder from its last complete snapshot.
+    pub resume: bool,
 }
 
 /// Peak and first rise of a probe's series.
@@ -123,6 +127,21 @@ fn geometry_signature(c: &Case) -> Vec<(&'static str, String)> {
     ]
 }
 
+/// Everything a resumed run must share with the run it continues (all but the end time).
+fn resume_signature(c: &Case) -> Vec<(&'static str, String)> {
+    let mut v = geometry_signature(c);
+    v.push(("gate", format!("{:?}", c.gate)));
+    v.push(("method", format!("{:?}", c.method)));
+    v.push(("solver", format!("{:?}", c.solver)));
+    v.push(("time", format!("{:?}", c.time)));
+    v.push(("probes", format!("{:?}", c.probes)));
+    v.push((
+        "snapshot interval",
+        format!("{:?}", c.simulate.snapshot_interval_s),
+    ));
+    v
+}
+
 /// Loads the settled layout of a relax file made for the same geometry.
 fn load_relaxed(case: &Case, path: &Path, scene: &mut Scene) -> Result<String, SimulateError> {
     let ps = path.display().to_string();
@@ -172,7 +191,7 @@ pub fn simulate(
 ) -> Result<SimulateOutcome, SimulateError> {
     let start = Instant::now();
     let h5 = opts.out_dir.join("run.h5");
-    if h5.exists() && !opts.force {
+    if h5.exists() && !opts.force && !opts.resume {
         return Err(SimulateError::Exists {
             path: h5.display().to_string(),
         });
@@ -183,7 +202,48 @@ pub fn simulate(
     };
     std::fs::create_dir_all(&opts.out_dir).map_err(io(&opts.out_dir))?;
     let mut scene = Scene::build(case);
+    let resumed = if opts.resume {
+        let (w, steps) = ArchiveWriter::open_append(&h5)?;
+        let c = crate::archive::inspect(&h5)?;
+        let why = |why: &str| SimulateError::Resume {
+            path: h5.display().to_string(),
+            why: why.to_string(),
+        };
+        if c.format != "fvp-run" {
+            return Err(why("not a run archive"));
+        }
+        let theirs = Case::parse(&c.case_text, &h5.display().to_string())
+            .map_err(|e| why(&format!("its case does not parse: {e}")))?;
+        let (a, b) = (resume_signature(case), resume_signature(&theirs));
+        let differ: Vec<&str> = a
+            .iter()
+            .zip(&b)
+            .filter(|(x, y)| x.1 != y.1)
+            .map(|(x, _)| x.0)
+            .collect();
+        if !differ.is_empty() {
+            return Err(why(&format!(
+                "the case differs in {} (only simulate.end_time_s may change on resume)",
+                differ.join(", ")
+            )));
+        }
+        let last = steps
+            .len()
+            .checked_sub(1)
+            .ok_or_else(|| why("it holds no complete snapshot"))?;
+        scene.particles = crate::archive::read_particles(&h5, last)?;
+        Some((w, steps[last].0, steps[last].1 as u64))
+    } else {
+        None
+    };
     let (initial_layout, parent) = match &opts.from {
+        _ if resumed.is_some() => {
+            let (_, t, _) = resumed.as_ref().expect("checked");
+            (
+                format!("resumed from {} at t = {t:.5} s", h5.display()),
+                None,
+            )
+        }
         Some(p) => {
             let hash = load_relaxed(case, p, &mut scene)?;
             (
@@ -199,7 +259,7 @@ pub fn simulate(
         None => "none".to_string(),
         Some(g) => format!("{:?}", g.lift_law).to_lowercase(),
     };
-    if matches!(gate.as_ref().map(|g| g.lift_law), Some(LiftLaw::Instant)) {
+    if resumed.is_none() && matches!(gate.as_ref().map(|g| g.lift_law), Some(LiftLaw::Instant)) {
         let keep: Vec<bool> = scene
             .particles
             .kind
@@ -218,59 +278,86 @@ pub fn simulate(
     let mut sim = Simulation::new(params, scene);
     let mut probe_set = ProbeSet::new(probes.clone(), &sim.scene.particles, &geometry);
 
-    // The archive, written as the run goes.
-    let tmp_name = h5.clone();
+    // The archive, written as the run goes (or continued).
     let prov = Provenance::here(parent);
-    let mut w = ArchiveWriter::create(
-        &tmp_name,
-        "fvp-run",
-        case.dimension.into(),
-        case_text,
-        &prov,
-    )?;
-    w.write_static(&sim.scene.particles, false)?;
     let moving = |k: Kind| k == Kind::Fluid || k == Kind::Gate;
-    w.write_step(0.0, 0, 0.0, &sim.scene.particles, moving)?;
     let series_opts = SeriesOptions::default();
-    let mut probe_series: Vec<AppendableSeries> = probes
-        .iter()
-        .map(|p| create_probe_series(w.file(), p, &series_opts))
-        .collect::<Result<_, _>>()?;
-    let series_group = w
-        .file()
-        .create_group("series")
-        .map_err(|e| ArchiveError::Hdf5 {
-            path: h5.display().to_string(),
-            source: e,
-        })?;
-    let mut diag = AppendableSeries::create(
-        &series_group,
-        &[
-            ("time", "s"),
-            ("dt", "s"),
-            ("solver_iterations", "1"),
-            ("solver_residual", "1"),
-            ("kinetic_energy", "J"),
-            ("max_speed", "m/s"),
-            ("active_walls", "1"),
-        ],
-        &series_opts,
-    )?;
+    let diag_columns = [
+        ("time", "s"),
+        ("dt", "s"),
+        ("solver_iterations", "1"),
+        ("solver_residual", "1"),
+        ("kinetic_energy", "J"),
+        ("max_speed", "m/s"),
+        ("active_walls", "1"),
+    ];
+    let hdf = |e| ArchiveError::Hdf5 {
+        path: h5.display().to_string(),
+        source: e,
+    };
     let csv_path = opts.out_dir.join("probes.csv");
-    let mut csv = std::io::BufWriter::new(std::fs::File::create(&csv_path).map_err(io(&csv_path))?);
-    let header: Vec<String> = std::iter::once("time_s".to_string())
-        .chain(
-            probes
-                .iter()
-                .map(|p| format!("{}_{}", p.name(), p.units().replace('/', "p"))),
-        )
-        .collect();
-    writeln!(csv, "{}", header.join(",")).map_err(io(&csv_path))?;
-
-    let mut values = Vec::new();
     let mut history: Vec<Vec<(f64, f64)>> = vec![Vec::new(); probes.len()];
+    let (mut w, mut probe_series, mut diag, csv_file) = match resumed {
+        Some((w, t, step)) => {
+            sim.time = t;
+            sim.steps = step;
+            let mut ps = Vec::new();
+            for (k, p) in probes.iter().enumerate() {
+                let g = w
+                    .file()
+                    .group(&format!("probes/{}", p.name()))
+                    .map_err(hdf)?;
+                let mut series = AppendableSeries::open(&g, &["time", "value"], &series_opts)?;
+                series.truncate(step as usize)?;
+                let rows = crate::appendable::read_rows(&g, &["time", "value"])?;
+                history[k] = rows[0]
+                    .iter()
+                    .copied()
+                    .zip(rows[1].iter().copied())
+                    .collect();
+                ps.push(series);
+            }
+            let g = w.file().group("series").map_err(hdf)?;
+            let names: Vec<&str> = diag_columns.iter().map(|c| c.0).collect();
+            let mut diag = AppendableSeries::open(&g, &names, &series_opts)?;
+            diag.truncate(step as usize)?;
+            // probes.csv: the header and one row per step up to the snapshot.
+            let old = std::fs::read_to_string(&csv_path).map_err(io(&csv_path))?;
+            let kept: Vec<&str> = old.lines().take(step as usize + 1).collect();
+            std::fs::write(&csv_path, kept.join("\n") + "\n").map_err(io(&csv_path))?;
+            let f = std::fs::OpenOptions::new()
+                .append(true)
+                .open(&csv_path)
+                .map_err(io(&csv_path))?;
+            (w, ps, diag, f)
+        }
+        None => {
+            let mut w =
+                ArchiveWriter::create(&h5, "fvp-run", case.dimension.into(), case_text, &prov)?;
+            w.write_static(&sim.scene.particles, false)?;
+            w.write_step(0.0, 0, 0.0, &sim.scene.particles, moving)?;
+            let ps: Vec<AppendableSeries> = probes
+                .iter()
+                .map(|p| create_probe_series(w.file(), p, &series_opts))
+                .collect::<Result<_, _>>()?;
+            let g = w.file().create_group("series").map_err(hdf)?;
+            let diag = AppendableSeries::create(&g, &diag_columns, &series_opts)?;
+            let mut f = std::fs::File::create(&csv_path).map_err(io(&csv_path))?;
+            let header: Vec<String> = std::iter::once("time_s".to_string())
+                .chain(
+                    probes
+                        .iter()
+                        .map(|p| format!("{}_{}", p.name(), p.units().replace('/', "p"))),
+                )
+                .collect();
+            writeln!(f, "{}", header.join(",")).map_err(io(&csv_path))?;
+            (w, ps, diag, f)
+        }
+    };
+    let mut csv = std::io::BufWriter::new(csv_file);
+    let mut values = Vec::new();
     let (mut its, mut max_its, mut dt_min, mut dt_max) = (0usize, 0usize, f64::MAX, 0.0f64);
-    let mut next_snapshot = case.simulate.snapshot_interval_s;
+    let mut next_snapshot = sim.time + case.simulate.snapshot_interval_s;
     let end = case.simulate.end_time_s;
     let mut error = None;
     let mut interrupted = false;

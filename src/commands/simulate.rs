@@ -21,6 +21,9 @@ pub struct SimulateArgs {
     /// Replace an existing run.h5.
     #[arg(long)]
     pub force: bool,
+    /// Continue the run in DIR from its last complete snapshot (after Ctrl-C, a kill or a crash).
+    #[arg(long, conflicts_with_all = ["force", "from"])]
+    pub resume: bool,
 }
 
 pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
@@ -52,6 +55,7 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         out_dir: dir.clone(),
         from,
         force: a.force,
+        resume: a.resume,
     };
     let out = simulate(&case, &text, &opts, &stop, |rep, _| {
         steps += 1;

@@ -294,3 +294,87 @@ fn a_killed_run_leaves_every_complete_snapshot_readable() {
         t.last()
     );
 }
+
+fn csv_rows(path: &Path) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+#[test]
+fn a_resumed_run_continues_the_uninterrupted_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = write_case(
+        dir.path(),
+        &CASE.replace("end_time_s = 0.4", "end_time_s = 0.3"),
+    );
+    let a = dir.path().join("a");
+    assert!(fvp()
+        .arg("simulate")
+        .arg(&full)
+        .arg("-o")
+        .arg(&a)
+        .status()
+        .unwrap()
+        .success());
+    // The same run stopped at 0.15 s, then resumed to 0.3 s.
+    let short = dir.path().join("short.toml");
+    std::fs::write(
+        &short,
+        CASE.replace("end_time_s = 0.4", "end_time_s = 0.15"),
+    )
+    .unwrap();
+    let b = dir.path().join("b");
+    assert!(fvp()
+        .arg("simulate")
+        .arg(&short)
+        .arg("-o")
+        .arg(&b)
+        .status()
+        .unwrap()
+        .success());
+    let res = fvp()
+        .arg("simulate")
+        .arg(&full)
+        .arg("-o")
+        .arg(&b)
+        .arg("--resume")
+        .output()
+        .unwrap();
+    assert!(
+        res.status.success(),
+        "{}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    let (ra, rb) = (
+        csv_rows(&a.join("probes.csv")),
+        csv_rows(&b.join("probes.csv")),
+    );
+    assert_eq!(ra.len(), 3000);
+    assert_eq!(rb.len(), ra.len(), "one row per step in both");
+    // Identical before the resume point; after it, equal to the solver's round-off for the first
+    // 0.02 s (the restart sorts and warm-starts afresh, so the CG iterates differ within tolerance).
+    for k in 0..1500 {
+        assert_eq!(ra[k], rb[k], "row {k}");
+    }
+    for k in 1500..1700 {
+        for c in 1..ra[k].len() {
+            let scale = ra[k][c].abs().max(1.0);
+            assert!(
+                (ra[k][c] - rb[k][c]).abs() <= 1e-4 * scale,
+                "row {k} col {c}: {} vs {}",
+                ra[k][c],
+                rb[k][c]
+            );
+        }
+    }
+    let c = fvp::archive::inspect(&b.join("run.h5")).unwrap();
+    let ca = fvp::archive::inspect(&a.join("run.h5")).unwrap();
+    assert_eq!(c.steps.len(), ca.steps.len());
+    for (x, y) in c.steps.iter().zip(&ca.steps) {
+        assert!((x.0 - y.0).abs() < 1e-9 && x.1 == y.1, "{x:?} vs {y:?}");
+    }
+}
