@@ -347,6 +347,9 @@ fn write_particles(
     str_attr(&ds, "meaning", "0 fluid, 1 wall, 2 gate, 3 obstacle")
 }
 
+/// A complete `/Step#N`: TimeValue (s), step number, number of particles.
+pub type StepInfo = (f64, i64, usize);
+
 /// What an archive holds, read back.
 #[derive(Debug, Clone)]
 pub struct ArchiveContents {
@@ -355,7 +358,7 @@ pub struct ArchiveContents {
     pub case_text: String,
     pub case_sha256: String,
     /// (TimeValue, step, number of particles) per `/Step#N`.
-    pub steps: Vec<(f64, i64, usize)>,
+    pub steps: Vec<StepInfo>,
     pub static_particles: usize,
     pub series: Vec<String>,
 }
