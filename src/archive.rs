@@ -182,9 +182,7 @@ impl ArchiveWriter {
     /// Reopens an archive to continue it (`--resume`): half-written `incomplete_*` step groups are
     /// removed and numbering continues after the last complete `/Step#N`. Returns the writer and the
     /// complete steps (TimeValue, step, particles).
-    pub fn open_append(
-        path: &Path,
-    ) -> Result<(ArchiveWriter, Vec<(f64, i64, usize)>), ArchiveError> {
+    pub fn open_append(path: &Path) -> Result<(ArchiveWriter, Vec<StepInfo>), ArchiveError> {
         init_hdf5();
         let contents = inspect(path)?;
         let p = path.display().to_string();
