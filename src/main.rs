@@ -25,6 +25,8 @@ enum Command {
     Relax(commands::relax::RelaxArgs),
     /// Dam break from the relaxed layout: DIR/run.h5, run.xdmf, probes.csv, simulate.json.
     Simulate(commands::simulate::SimulateArgs),
+    /// Filtered probe series, eq. (11) averages, peaks and metrics against an experiment: DIR/analysis.json.
+    Analyze(commands::analyze::AnalyzeArgs),
     /// GUM (JCGM 100:2008) uncertainty budget from a TOML budget file.
     Gum(commands::gum::GumArgs),
     /// Student-t confidence interval (eq. 10 of Hibi et al.) of per-trial values.
@@ -48,6 +50,7 @@ fn main() {
     let result = match cli.command {
         Command::Relax(a) => commands::relax::run(a),
         Command::Simulate(a) => commands::simulate::run(a),
+        Command::Analyze(a) => commands::analyze::run(a),
         Command::Gum(a) => commands::gum::run(a),
         Command::Ci(a) => commands::ci::run(a),
         Command::Inspect(a) => commands::inspect::run(a),

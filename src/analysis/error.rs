@@ -88,6 +88,9 @@ pub enum AnalysisError {
     /// Degrees of freedom that are not positive.
     #[error("degrees of freedom must be > 0 (infinity allowed), got {0}")]
     InvalidDof(f64),
+    /// Experiment data that cannot be read or compared; the message names the file or probe.
+    #[error("{0}")]
+    Experiment(String),
     /// A GUM budget that cannot be evaluated; the message names the input and the problem.
     #[error("{0}")]
     Budget(String),

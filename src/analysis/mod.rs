@@ -10,6 +10,7 @@
 //!
 //! Errors are [`AnalysisError`]; no function panics on user input.
 
+pub mod compare;
 mod error;
 pub mod expr;
 pub mod filter;

@@ -1,4 +1,5 @@
 //! One file per subcommand: argument structs and the glue from arguments to the library.
+pub mod analyze;
 pub mod ci;
 pub mod gum;
 pub mod inspect;

@@ -378,3 +378,96 @@ fn a_resumed_run_continues_the_uninterrupted_one() {
         assert!((x.0 - y.0).abs() < 1e-9 && x.1 == y.1, "{x:?} vs {y:?}");
     }
 }
+
+#[test]
+fn analyze_reduces_probes_and_compares_with_an_experiment() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(dir.path(), CASE);
+    let out = dir.path().join("run");
+    assert!(fvp()
+        .arg("simulate")
+        .arg(&case)
+        .arg("-o")
+        .arg(&out)
+        .status()
+        .unwrap()
+        .success());
+    // Two "trials" made from the run's own wall sensor: the series itself and 1.1 times it, in kPa and
+    // milliseconds (the manifest's scales undo that).
+    let rows = csv_rows(&out.join("probes.csv"));
+    let data = dir.path().join("data").join("exp");
+    std::fs::create_dir_all(&data).unwrap();
+    for (name, f) in [("a.dat", 1.0), ("b.dat", 1.1)] {
+        let text: String = rows
+            .iter()
+            .map(|r| format!("{} {}\n", r[0] * 1e3, r[1] * f / 1e3))
+            .collect();
+        std::fs::write(data.join(name), format!("# t (ms), p (kPa)\n{text}")).unwrap();
+    }
+    let manifest = dir.path().join("m.toml");
+    std::fs::write(
+        &manifest,
+        r#"
+name = "self"
+citation = "the run itself"
+data_folder = "exp"
+time_scale_s = 0.001
+[[series]]
+probe = "wall_low"
+files = ["a.dat", "b.dat"]
+value_scale = 1000.0
+"#,
+    )
+    .unwrap();
+    let res = fvp()
+        .args(["analyze"])
+        .arg(&out)
+        .arg("--experiment")
+        .arg(&manifest)
+        .arg("--data-dir")
+        .arg(dir.path().join("data"))
+        .output()
+        .unwrap();
+    assert!(
+        res.status.success(),
+        "{}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    let a: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("analysis.json")).unwrap()).unwrap();
+    let p = &a["probes"]["wall_low"];
+    assert!(p["filter"].as_str().unwrap().contains("500 steps"));
+    // The filter smooths: its peak is below the raw one; eq. (11) of the raw series by hand.
+    assert!(p["filtered_peak"].as_f64().unwrap() < p["raw_peak"].as_f64().unwrap());
+    let (t, v): (Vec<f64>, Vec<f64>) = rows.iter().map(|r| (r[0], r[1])).unzip();
+    let trap: f64 = (1..t.len())
+        .map(|k| 0.5 * (v[k] + v[k - 1]) * (t[k] - t[k - 1]))
+        .sum::<f64>()
+        / (t[t.len() - 1] - t[0]);
+    let avg = p["time_average"].as_f64().unwrap();
+    assert!((avg - trap).abs() <= 1e-4 * trap.abs(), "{avg} vs {trap}");
+    let c = &p["experiment"];
+    assert_eq!(c["trials"].as_u64(), Some(2));
+    // Same series: the arrival error is nil; the trials' mean is 1.05 times the raw series.
+    assert!(
+        c["arrival_error_s"].as_f64().unwrap().abs() < 2e-4,
+        "{}",
+        c["arrival_error_s"]
+    );
+    let w = c["window_s"].as_array().unwrap();
+    assert!((w[0].as_f64().unwrap() - t[0]).abs() < 1e-6);
+    let exp_avg = c["experiment_time_average_pa"].as_f64().unwrap();
+    assert!(
+        (exp_avg / (1.05 * trap) - 1.0).abs() < 1e-3,
+        "{exp_avg} vs {}",
+        1.05 * trap
+    );
+    let ci = &c["confidence_interval"];
+    assert_eq!(ci["n"].as_u64(), Some(2));
+    assert!((ci["mean"].as_f64().unwrap() - exp_avg).abs() < 1e-6 * exp_avg.abs());
+    assert!(out.join("filtered.csv").exists());
+    // A folder without a run is an error that says what to do.
+    let none = fvp().arg("analyze").arg(dir.path()).output().unwrap();
+    assert!(!none.status.success());
+    assert!(String::from_utf8_lossy(&none.stderr).contains("fvp simulate"));
+}
