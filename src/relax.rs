@@ -244,6 +244,37 @@ pub struct ParticleCounts {
     pub wall: usize,
 }
 
+/// Size and speed of a run: the keys relax.json and simulate.json share.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct RunFigures {
+    pub particles: ParticleCounts,
+    pub steps: u64,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    /// (fluid + active wall particles) x steps / wall time.
+    pub particle_steps_per_s: f64,
+    pub fluid_particle_steps_per_s: f64,
+}
+
+impl RunFigures {
+    /// The figures of `sim` after `wall_time_s` of wall-clock time.
+    pub fn of(sim: &Simulation, wall_time_s: f64) -> RunFigures {
+        let p = &sim.scene.particles;
+        let fluid = p.fluid_count();
+        RunFigures {
+            particles: ParticleCounts {
+                fluid,
+                wall: p.len() - fluid,
+            },
+            steps: sim.steps,
+            sim_time_s: sim.time,
+            wall_time_s,
+            particle_steps_per_s: sim.unknown_steps as f64 / wall_time_s,
+            fluid_particle_steps_per_s: sim.fluid_steps as f64 / wall_time_s,
+        }
+    }
+}
+
 /// Solver figures of a run.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct SolverSummary {
@@ -283,13 +314,8 @@ pub struct RelaxSummary {
     pub spacing_m: f64,
     /// Tank inner extents after snapping to the lattice (x, y, z), m.
     pub tank_snapped_m: [f64; 3],
-    pub particles: ParticleCounts,
-    pub steps: u64,
-    pub sim_time_s: f64,
-    pub wall_time_s: f64,
-    /// (fluid + active wall particles) x steps / wall time.
-    pub particle_steps_per_s: f64,
-    pub fluid_particle_steps_per_s: f64,
+    #[serde(flatten)]
+    pub run: RunFigures,
     pub settled: bool,
     pub stop_reason: String,
     /// What the relaxation did beyond the plain method.
@@ -310,8 +336,6 @@ impl RelaxOutcome {
     pub fn summary(&self, case: &Case, wall_time_s: f64) -> RelaxSummary {
         let sim = &self.sim;
         let p = &sim.scene.particles;
-        let fluid = p.fluid_count();
-        let steps = sim.steps;
         let its: Vec<usize> = self.history.iter().map(|s| s.iterations).collect();
         let outside = (0..p.len())
             .filter(|&i| p.kind[i].is_fluid() && !sim.scene.in_tank(&p.pos[i]))
@@ -321,20 +345,18 @@ impl RelaxOutcome {
             dimension: case.dimension.into(),
             spacing_m: sim.params.geometry.spacing,
             tank_snapped_m: sim.scene.snapped,
-            particles: ParticleCounts {
-                fluid,
-                wall: p.len() - fluid,
-            },
-            steps,
-            sim_time_s: sim.time,
-            wall_time_s,
-            particle_steps_per_s: sim.unknown_steps as f64 / wall_time_s,
-            fluid_particle_steps_per_s: sim.fluid_steps as f64 / wall_time_s,
+            run: RunFigures::of(sim, wall_time_s),
             settled: self.settled,
             stop_reason: self.stop_reason.clone(),
             measures: format!(
-                "none: the case's own time step ({:?} policy, dt = {} s), no damping, no shifting",
-                case.time.policy, case.time.dt_s
+                "the case's own time step ({:?} policy, dt = {} s); {}",
+                case.time.policy,
+                case.time.dt_s,
+                if case.relax.damping_per_s > 0.0 {
+                    format!("velocity damping {} 1/s", case.relax.damping_per_s)
+                } else {
+                    "no damping".to_string()
+                }
             ),
             hydrostatic: self.hydrostatic,
             first_step_hydrostatic: self.first_step,

@@ -7,7 +7,7 @@ use crate::appendable::{create_probe_series, AppendableSeries, SeriesOptions};
 use crate::archive::{ArchiveError, ArchiveWriter, Provenance};
 use crate::case::{Case, LiftLaw};
 use crate::probes::{Probe, ProbeSet};
-use crate::relax::{ParticleCounts, TimeSplit};
+use crate::relax::{RunFigures, TimeSplit};
 use crate::scene::{Kind, Scene};
 use crate::sim::{Params, SimError, Simulation, StepReport};
 use serde::Serialize;
@@ -75,13 +75,8 @@ pub struct SimulateSummary {
     /// "relax file PATH (sha256 ...)" or "lattice".
     pub initial_layout: String,
     pub gate: String,
-    pub particles: ParticleCounts,
-    pub steps: u64,
-    pub sim_time_s: f64,
-    pub wall_time_s: f64,
-    /// (fluid + active wall particles) x steps / wall time.
-    pub particle_steps_per_s: f64,
-    pub fluid_particle_steps_per_s: f64,
+    #[serde(flatten)]
+    pub run: RunFigures,
     pub solver: SolverFigures,
     pub dt: DtFigures,
     pub escaped: usize,
@@ -461,7 +456,6 @@ pub fn simulate(
 
     let wall = start.elapsed().as_secs_f64();
     let p = &sim.scene.particles;
-    let fluid = p.fluid_count();
     let outside = (0..p.len())
         .filter(|&i| p.kind[i].is_fluid() && !sim.scene.in_tank(&p.pos[i]))
         .count();
@@ -500,15 +494,7 @@ pub fn simulate(
         tank_snapped_m: sim.scene.snapped,
         initial_layout,
         gate: gate_desc,
-        particles: ParticleCounts {
-            fluid,
-            wall: p.len() - fluid,
-        },
-        steps,
-        sim_time_s: sim.time,
-        wall_time_s: wall,
-        particle_steps_per_s: sim.unknown_steps as f64 / wall,
-        fluid_particle_steps_per_s: sim.fluid_steps as f64 / wall,
+        run: RunFigures::of(&sim, wall),
         solver: SolverFigures {
             mean_iterations: its as f64 / steps.max(1) as f64,
             max_iterations: max_its,

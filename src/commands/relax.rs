@@ -100,8 +100,8 @@ pub fn run(a: RelaxArgs) -> anyhow::Result<()> {
     let hs = &summary.hydrostatic;
     println!(
         "relax {}: {} fluid + {} wall particles, {} steps to t = {:.4} s in {:.1} s ({:.3e} particle-steps/s)",
-        case.name, summary.particles.fluid, summary.particles.wall, summary.steps, summary.sim_time_s, wall,
-        summary.particle_steps_per_s
+        case.name, summary.run.particles.fluid, summary.run.particles.wall, summary.run.steps, summary.run.sim_time_s, wall,
+        summary.run.particle_steps_per_s
     );
     println!("  {}", summary.stop_reason);
     println!(

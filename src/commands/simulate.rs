@@ -75,8 +75,8 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
     let s = &out.summary;
     println!(
         "simulate {}: {} fluid + {} wall particles from {}, {} steps to t = {:.4} s in {:.1} s ({:.3e} particle-steps/s)",
-        s.case, s.particles.fluid, s.particles.wall, s.initial_layout, s.steps, s.sim_time_s, s.wall_time_s,
-        s.particle_steps_per_s
+        s.case, s.run.particles.fluid, s.run.particles.wall, s.initial_layout, s.run.steps, s.run.sim_time_s, s.run.wall_time_s,
+        s.run.particle_steps_per_s
     );
     println!(
         "  CG iterations mean {:.1} max {}, escaped {}, {} snapshots{}",
@@ -106,14 +106,14 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
     if let Some(e) = &out.error {
         bail!(
             "the run stopped at t = {:.4} s: {e} (everything up to it is in {}/run.h5)",
-            s.sim_time_s,
+            s.run.sim_time_s,
             dir.display()
         );
     }
     if s.interrupted {
         eprintln!(
             "interrupted at t = {:.4} s; the archive holds everything up to it",
-            s.sim_time_s
+            s.run.sim_time_s
         );
         std::process::exit(130);
     }

@@ -51,6 +51,20 @@ fn fvp() -> Command {
     Command::new(env!("CARGO_BIN_EXE_fvp"))
 }
 
+/// Runs fvp with `args` and asserts that it succeeds.
+fn fvp_ok<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> std::process::Output {
+    let out = fvp().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "fvp {:?} failed: {}",
+        args.iter()
+            .map(|a| a.as_ref().to_string_lossy().into_owned())
+            .collect::<Vec<_>>(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 fn write_case(dir: &Path, text: &str) -> std::path::PathBuf {
     let p = dir.join("case.toml");
     std::fs::write(&p, text).unwrap();
@@ -62,30 +76,18 @@ fn dam_break_writes_its_archive_and_summaries() {
     let dir = tempfile::tempdir().unwrap();
     let case = write_case(dir.path(), CASE);
     let out = dir.path().join("run");
-    let relax = fvp()
-        .arg("relax")
-        .arg(&case)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        relax.status.success(),
-        "{}",
-        String::from_utf8_lossy(&relax.stderr)
-    );
-    let res = fvp()
-        .arg("simulate")
-        .arg(&case)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        res.status.success(),
-        "simulate failed: {}",
-        String::from_utf8_lossy(&res.stderr)
-    );
+    fvp_ok(&[
+        std::ffi::OsStr::new("relax"),
+        case.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ]);
+    fvp_ok(&[
+        std::ffi::OsStr::new("simulate"),
+        case.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ]);
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("simulate.json")).unwrap()).unwrap();
     // Started from the relax file of the same folder.
@@ -203,14 +205,12 @@ fn relax_file_of_another_geometry_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let case = write_case(dir.path(), CASE);
     let out = dir.path().join("a");
-    assert!(fvp()
-        .arg("relax")
-        .arg(&case)
-        .arg("-o")
-        .arg(&out)
-        .status()
-        .unwrap()
-        .success());
+    fvp_ok(&[
+        std::ffi::OsStr::new("relax"),
+        case.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ]);
     let other = dir.path().join("other.toml");
     std::fs::write(
         &other,
@@ -312,14 +312,12 @@ fn a_resumed_run_continues_the_uninterrupted_one() {
         &CASE.replace("end_time_s = 0.4", "end_time_s = 0.3"),
     );
     let a = dir.path().join("a");
-    assert!(fvp()
-        .arg("simulate")
-        .arg(&full)
-        .arg("-o")
-        .arg(&a)
-        .status()
-        .unwrap()
-        .success());
+    fvp_ok(&[
+        std::ffi::OsStr::new("simulate"),
+        full.as_os_str(),
+        "-o".as_ref(),
+        a.as_os_str(),
+    ]);
     // The same run stopped at 0.15 s, then resumed to 0.3 s.
     let short = dir.path().join("short.toml");
     std::fs::write(
@@ -328,14 +326,12 @@ fn a_resumed_run_continues_the_uninterrupted_one() {
     )
     .unwrap();
     let b = dir.path().join("b");
-    assert!(fvp()
-        .arg("simulate")
-        .arg(&short)
-        .arg("-o")
-        .arg(&b)
-        .status()
-        .unwrap()
-        .success());
+    fvp_ok(&[
+        std::ffi::OsStr::new("simulate"),
+        short.as_os_str(),
+        "-o".as_ref(),
+        b.as_os_str(),
+    ]);
     let res = fvp()
         .arg("simulate")
         .arg(&full)
@@ -384,14 +380,12 @@ fn analyze_reduces_probes_and_compares_with_an_experiment() {
     let dir = tempfile::tempdir().unwrap();
     let case = write_case(dir.path(), CASE);
     let out = dir.path().join("run");
-    assert!(fvp()
-        .arg("simulate")
-        .arg(&case)
-        .arg("-o")
-        .arg(&out)
-        .status()
-        .unwrap()
-        .success());
+    fvp_ok(&[
+        std::ffi::OsStr::new("simulate"),
+        case.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ]);
     // Two "trials" made from the run's own wall sensor: the series itself and 1.1 times it, in kPa and
     // milliseconds (the manifest's scales undo that).
     let rows = csv_rows(&out.join("probes.csv"));
