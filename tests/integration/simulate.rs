@@ -465,3 +465,57 @@ value_scale = 1000.0
     assert!(!none.status.success());
     assert!(String::from_utf8_lossy(&none.stderr).contains("fvp simulate"));
 }
+
+#[test]
+fn ctrl_c_stops_the_run_with_every_file_complete() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(
+        dir.path(),
+        &CASE.replace(
+            "end_time_s = 0.4\nsnapshot_interval_s = 0.05",
+            "end_time_s = 5.0\nsnapshot_interval_s = 0.01",
+        ),
+    );
+    let out = dir.path().join("run");
+    let mut child = fvp()
+        .arg("simulate")
+        .arg(&case)
+        .arg("-o")
+        .arg(&out)
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while std::fs::read_to_string(out.join("probes.csv"))
+        .map(|s| s.lines().count())
+        .unwrap_or(0)
+        < 300
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the run made no progress"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "an interrupted run exits with 130"
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("simulate.json")).unwrap()).unwrap();
+    assert_eq!(s["interrupted"].as_bool(), Some(true));
+    let t_end = s["sim_time_s"].as_f64().unwrap();
+    assert!(t_end > 0.0 && t_end < 5.0);
+    // The last snapshot is the state at the interruption, and every step's probe row is there.
+    let c = fvp::archive::inspect(&out.join("run.h5")).unwrap();
+    assert!((c.steps.last().unwrap().0 - t_end).abs() < 1e-9);
+    let rows = csv_rows(&out.join("probes.csv"));
+    assert_eq!(rows.len() as u64, s["steps"].as_u64().unwrap());
+    assert!(out.join("run.xdmf").exists());
+}
