@@ -234,39 +234,43 @@ fn relax_file_of_another_geometry_is_refused() {
     );
 }
 
-#[test]
-fn a_killed_run_leaves_every_complete_snapshot_readable() {
-    let dir = tempfile::tempdir().unwrap();
+/// Starts a long run of the test case in `dir` and returns once probes.csv holds more than `rows` rows.
+fn start_long_run(dir: &Path, rows: usize) -> (std::process::Child, std::path::PathBuf) {
     let case = write_case(
-        dir.path(),
+        dir,
         &CASE.replace(
             "end_time_s = 0.4\nsnapshot_interval_s = 0.05",
             "end_time_s = 5.0\nsnapshot_interval_s = 0.01",
         ),
     );
-    let out = dir.path().join("run");
-    let mut child = fvp()
+    let out = dir.join("run");
+    let child = fvp()
         .arg("simulate")
         .arg(&case)
         .arg("-o")
         .arg(&out)
         .spawn()
         .unwrap();
-    // Wait until probes.csv has passed a few snapshots' worth of rows (0.05 s = 500 steps), then kill.
     let start = Instant::now();
-    loop {
-        let rows = std::fs::read_to_string(out.join("probes.csv"))
-            .map(|s| s.lines().count())
-            .unwrap_or(0);
-        if rows > 600 {
-            break;
-        }
+    while std::fs::read_to_string(out.join("probes.csv"))
+        .map(|s| s.lines().count())
+        .unwrap_or(0)
+        <= rows
+    {
         assert!(
             start.elapsed() < Duration::from_secs(120),
             "the run made no progress"
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+    (child, out)
+}
+
+#[test]
+fn a_killed_run_leaves_every_complete_snapshot_readable() {
+    let dir = tempfile::tempdir().unwrap();
+    // Kill once probes.csv has passed a few snapshots' worth of rows (0.05 s = 500 steps).
+    let (mut child, out) = start_long_run(dir.path(), 600);
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     let c = fvp::archive::inspect(&out.join("run.h5")).unwrap();
@@ -469,33 +473,7 @@ value_scale = 1000.0
 #[test]
 fn ctrl_c_stops_the_run_with_every_file_complete() {
     let dir = tempfile::tempdir().unwrap();
-    let case = write_case(
-        dir.path(),
-        &CASE.replace(
-            "end_time_s = 0.4\nsnapshot_interval_s = 0.05",
-            "end_time_s = 5.0\nsnapshot_interval_s = 0.01",
-        ),
-    );
-    let out = dir.path().join("run");
-    let mut child = fvp()
-        .arg("simulate")
-        .arg(&case)
-        .arg("-o")
-        .arg(&out)
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    while std::fs::read_to_string(out.join("probes.csv"))
-        .map(|s| s.lines().count())
-        .unwrap_or(0)
-        < 300
-    {
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "the run made no progress"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (mut child, out) = start_long_run(dir.path(), 300);
     let kill = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
