@@ -374,6 +374,10 @@ pub struct MethodOptions {
     pub collision_distance_over_spacing: f64,
     #[serde(default = "default_restitution")]
     pub collision_restitution: f64,
+    /// Particle shifting coefficient beta (0 = off): after each step an interior fluid particle
+    /// (coverage S_i >= 0.95 A) moves by -beta D S_vec_i / A, away from where its neighbours crowd.
+    #[serde(default)]
+    pub shifting: f64,
 }
 fn default_collision_distance() -> f64 {
     0.5
@@ -393,6 +397,7 @@ impl Default for MethodOptions {
             collision: false,
             collision_distance_over_spacing: default_collision_distance(),
             collision_restitution: default_restitution(),
+            shifting: 0.0,
         }
     }
 }

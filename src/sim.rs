@@ -498,6 +498,29 @@ impl Simulation {
             });
         }
 
+        // Particle shifting (METHOD.md section 6): interior particles move away from crowding, by the
+        // vector coverage of the step's pairs.
+        let beta = self.params.method.shifting;
+        let shift: Vec<[f64; 3]> = if beta > 0.0 {
+            (0..n)
+                .into_par_iter()
+                .map(|i| {
+                    if !kind[i].is_fluid() {
+                        return [0.0; 3];
+                    }
+                    let pairs = self.row_pairs(row_of[i] as usize);
+                    if method::coverage(pairs) < 0.95 * g.area {
+                        return [0.0; 3];
+                    }
+                    let sv = method::coverage_vector(pairs, &pos[i], pos);
+                    let f = -beta * g.spacing / g.area;
+                    [f * sv[0], f * sv[1], f * sv[2]]
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+
         // 4. Advection (fluid) and the prescribed motion of the gate.
         let p = &mut self.scene.particles;
         let gv = self.gate_velocity;
@@ -515,6 +538,13 @@ impl Simulation {
                     }
                 }
                 _ => {}
+            }
+        }
+        if !shift.is_empty() {
+            for (x, d) in p.pos.iter_mut().zip(&shift) {
+                for (xc, dc) in x.iter_mut().zip(d) {
+                    *xc += dc;
+                }
             }
         }
         p.vel = vel;
@@ -821,6 +851,58 @@ z_m = [0.4, 0.42]
             (p.vel[i][2] + 9.81 * 0.01).abs() < 1e-9,
             "v = {:?}",
             p.vel[i]
+        );
+    }
+
+    #[test]
+    fn shifting_moves_a_crowded_particle_back_towards_the_lattice() {
+        let text = r#"
+name = "shift"
+dimension = 2
+[particles]
+spacing_m = 0.02
+[fluid]
+gravity_mps2 = 0.0
+kinematic_viscosity_m2ps = 0.0
+[tank]
+length_m = 0.4
+height_m = 0.4
+closed = true
+[[water]]
+x_m = [0.0, 0.4]
+z_m = [0.0, 0.2]
+"#;
+        let run = |beta: f64| {
+            let case = Case::parse(
+                &text.replace("[tank]", &format!("[method]\nshifting = {beta}\n[tank]")),
+                "t",
+            )
+            .unwrap();
+            let mut scene = Scene::build(&case);
+            let p = &mut scene.particles;
+            // The fluid particle at the centre of the block, pushed 0.2 D towards +x.
+            let i = (0..p.len())
+                .filter(|&i| p.kind[i].is_fluid())
+                .min_by(|&a, &b| {
+                    let d = |k: usize| (p.pos[k][0] - 0.21).abs() + (p.pos[k][2] - 0.11).abs();
+                    d(a).total_cmp(&d(b))
+                })
+                .unwrap();
+            let (x0, id) = (p.pos[i][0], p.id[i]);
+            p.pos[i][0] += 0.004;
+            let mut sim = Simulation::new(Params::from_case(&case), scene);
+            sim.step().unwrap();
+            let p = &sim.scene.particles;
+            let j = (0..p.len()).find(|&j| p.id[j] == id).unwrap();
+            p.pos[j][0] - x0
+        };
+        // No gravity, no motion: without shifting the particle stays where it was put.
+        let still = run(0.0);
+        assert!((still - 0.004).abs() < 1e-12, "moved by {still}");
+        let shifted = run(0.05);
+        assert!(
+            shifted < 0.004 && shifted > 0.0,
+            "displacement after shifting {shifted}"
         );
     }
 }
