@@ -810,3 +810,69 @@ impl Case {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BASE: &str = r#"
+name = "g"
+dimension = 2
+[particles]
+spacing_m = 0.02
+[tank]
+length_m = 1.0
+height_m = 0.5
+[[water]]
+x_m = [0.0, 0.4]
+z_m = [0.0, 0.2]
+"#;
+
+    fn with_gate(gate: &str) -> Result<Case, CaseError> {
+        Case::parse(&format!("{BASE}[gate]\nx_m = 0.4\n{gate}\n"), "test")
+    }
+
+    #[test]
+    fn gate_lift_laws() {
+        let c = with_gate("lift_law = \"constant_speed\"\nlift_speed_mps = 2.0").unwrap();
+        let g = c.gate.unwrap();
+        assert_eq!(g.lift(0.1), (0.2, 2.0));
+        // A measured displacement history, linear in between.
+        let c = with_gate(
+            "lift_law = \"table\"\nlift_time_s = [0.0, 0.1, 0.2]\nlift_m = [0.0, 0.05, 0.25]",
+        )
+        .unwrap();
+        let g = c.gate.unwrap();
+        let (z, v) = g.lift(0.15);
+        assert!(
+            (z - 0.15).abs() < 1e-12 && (v - 2.0).abs() < 1e-12,
+            "{z} {v}"
+        );
+        assert_eq!(g.lift(0.5), (0.25, 0.0));
+        let g = with_gate("").unwrap().gate.unwrap();
+        assert_eq!(g.lift_law, LiftLaw::Instant);
+    }
+
+    #[test]
+    fn bad_gate_laws_name_the_key() {
+        for (gate, key) in [
+            ("lift_law = \"constant_speed\"", "gate.lift_speed_mps"),
+            (
+                "lift_law = \"table\"\nlift_time_s = [0.0, 0.1]",
+                "gate.lift_time_s",
+            ),
+            (
+                "lift_law = \"table\"\nlift_time_s = [0.0, 0.1]\nlift_m = [0.0]",
+                "gate.lift_m",
+            ),
+            (
+                "lift_law = \"table\"\nlift_time_s = [0.0, 0.0]\nlift_m = [0.0, 0.1]",
+                "gate.lift_time_s",
+            ),
+            ("lift_law = \"lifted\"", "lift_law"),
+        ] {
+            let e = with_gate(gate).unwrap_err().to_string();
+            assert!(e.contains(key), "{gate}: {e}");
+        }
+    }
+}
