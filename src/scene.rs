@@ -79,6 +79,11 @@ impl Particles {
         let order: Vec<usize> = (0..self.len()).filter(|&i| keep[i]).collect();
         self.permute(&order);
     }
+    /// Removes every particle of one kind (e.g. the gate once it is out of the water's reach).
+    pub fn remove_kind(&mut self, kind: Kind) {
+        let keep: Vec<bool> = self.kind.iter().map(|k| *k != kind).collect();
+        self.retain(&keep);
+    }
 }
 
 /// The built scene.

@@ -255,13 +255,7 @@ pub fn simulate(
         Some(g) => format!("{:?}", g.lift_law).to_lowercase(),
     };
     if resumed.is_none() && matches!(gate.as_ref().map(|g| g.lift_law), Some(LiftLaw::Instant)) {
-        let keep: Vec<bool> = scene
-            .particles
-            .kind
-            .iter()
-            .map(|k| *k != Kind::Gate)
-            .collect();
-        scene.particles.retain(&keep);
+        scene.particles.remove_kind(Kind::Gate);
     }
     let gate_top = gate
         .as_ref()
@@ -388,14 +382,7 @@ pub fn simulate(
             sim.gate_velocity = [0.0, 0.0, speed];
             if lift > gate_top + geometry.re {
                 // Fully out of the water's reach: the gate leaves the scene.
-                let keep: Vec<bool> = sim
-                    .scene
-                    .particles
-                    .kind
-                    .iter()
-                    .map(|k| *k != Kind::Gate)
-                    .collect();
-                sim.scene.particles.retain(&keep);
+                sim.scene.particles.remove_kind(Kind::Gate);
                 gate_present = false;
             }
         }
