@@ -4,4 +4,5 @@ mod integration {
     mod archive_io;
     mod relax;
     mod simulate;
+    mod support;
 }

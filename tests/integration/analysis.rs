@@ -6,7 +6,7 @@ use fvp::analysis::gum::{Budget, Correlation, Coverage, EvaluationType, Input};
 use fvp::analysis::{moving_average, t_quantile, time_average, Window};
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use std::time::Duration;
 
 fn experiment(name: &str) -> PathBuf {
@@ -21,10 +21,7 @@ fn load(name: &str) -> Budget {
 }
 
 fn fvp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fvp"))
-        .args(args)
-        .output()
-        .expect("run fvp")
+    super::support::fvp().args(args).output().expect("run fvp")
 }
 
 fn stdout(o: &Output) -> String {

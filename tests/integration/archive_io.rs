@@ -130,10 +130,7 @@ fn archive_reads_back_what_was_written() {
 }
 
 fn fvp(args: &[&std::ffi::OsStr]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fvp"))
-        .args(args)
-        .output()
-        .expect("run fvp")
+    super::support::fvp().args(args).output().expect("run fvp")
 }
 
 #[test]

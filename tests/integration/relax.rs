@@ -1,8 +1,8 @@
 //! The relax stage end to end: a small still-water column settles to hydrostatic pressure, and its files
 //! hold what the contract says.
 
+use super::support::{assert_refuses_overwrite, fvp};
 use std::path::Path;
-use std::process::Command;
 
 /// A 6 x 6 x 8 column at the paper's X2 spacing (METHOD.md section 7), short enough for a test.
 const SMALL: &str = r#"
@@ -24,10 +24,6 @@ window_s = 0.05
 kinetic_energy_jpkg = 1.0e-3
 pressure_change_rel = 5.0e-3
 "#;
-
-fn fvp() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_fvp"))
-}
 
 #[test]
 fn still_water_settles_to_hydrostatic_pressure() {
@@ -91,15 +87,7 @@ fn still_water_settles_to_hydrostatic_pressure() {
         "mean pressure {mean_p}"
     );
     // A second run without --force refuses to overwrite.
-    let again = fvp()
-        .arg("relax")
-        .arg(&case)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(!again.status.success());
-    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    assert_refuses_overwrite("relax", &case, &out);
 }
 
 #[test]

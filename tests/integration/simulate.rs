@@ -3,6 +3,7 @@
 //! geometry is refused; a run killed with SIGKILL leaves a readable archive. The case clips negative
 //! pressures (METHOD.md section 6): in paper mode this coarse 2D surge blows up at the wall impact.
 
+use super::support::{assert_refuses_overwrite, fvp, fvp_ok};
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -46,24 +47,6 @@ x_m = 0.1
 kind = "front"
 name = "front"
 "#;
-
-fn fvp() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_fvp"))
-}
-
-/// Runs fvp with `args` and asserts that it succeeds.
-fn fvp_ok<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> std::process::Output {
-    let out = fvp().args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "fvp {:?} failed: {}",
-        args.iter()
-            .map(|a| a.as_ref().to_string_lossy().into_owned())
-            .collect::<Vec<_>>(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 fn write_case(dir: &Path, text: &str) -> std::path::PathBuf {
     let p = dir.join("case.toml");
@@ -189,15 +172,7 @@ fn dam_break_writes_its_archive_and_summaries() {
         );
     }
     // No overwrite without --force.
-    let again = fvp()
-        .arg("simulate")
-        .arg(&case)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(!again.status.success());
-    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    assert_refuses_overwrite("simulate", &case, &out);
 }
 
 #[test]
