@@ -487,3 +487,62 @@ pub fn read_particles(path: &Path, step: usize) -> Result<Particles, ArchiveErro
     }
     Ok(p)
 }
+
+/// One probe of `/probes`, read back: its samples and the attributes that describe it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProbeRecord {
+    pub name: String,
+    /// `pressure`, `level` or `front`.
+    pub kind: String,
+    /// The value's unit (Pa or m).
+    pub units: String,
+    /// Sample times, s.
+    pub time: Vec<f64>,
+    pub value: Vec<f64>,
+}
+
+/// Reads every probe of an archive's `/probes` (complete rows only), in name order; none when the
+/// archive has no `/probes`.
+pub fn read_probes(path: &Path) -> Result<Vec<ProbeRecord>, ArchiveError> {
+    init_hdf5();
+    let ps = path.display().to_string();
+    let e = |source| ArchiveError::Hdf5 {
+        path: ps.clone(),
+        source,
+    };
+    let f = hdf5::File::open(path).map_err(e)?;
+    let Ok(group) = f.group("probes") else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for name in group.member_names().map_err(e)? {
+        let g = group.group(&name).map_err(e)?;
+        let rows = crate::appendable::read_rows(&g, &["time", "value"])?;
+        out.push(ProbeRecord {
+            kind: read_str_attr(&g, "kind").unwrap_or_default(),
+            units: read_str_attr(&g, "units").unwrap_or_default(),
+            name,
+            time: rows[0].clone(),
+            value: rows[1].clone(),
+        });
+    }
+    Ok(out)
+}
+
+/// Reads the per-step diagnostics of `/series` (complete rows only): column name and values.
+pub fn read_series_columns(path: &Path) -> Result<Vec<(String, Vec<f64>)>, ArchiveError> {
+    init_hdf5();
+    let ps = path.display().to_string();
+    let e = |source| ArchiveError::Hdf5 {
+        path: ps.clone(),
+        source,
+    };
+    let f = hdf5::File::open(path).map_err(e)?;
+    let Ok(g) = f.group("series") else {
+        return Ok(Vec::new());
+    };
+    let names = g.member_names().map_err(e)?;
+    let refs: Vec<&str> = names.iter().map(String::as_str).collect();
+    let cols = crate::appendable::read_rows(&g, &refs)?;
+    Ok(names.into_iter().zip(cols).collect())
+}

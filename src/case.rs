@@ -87,6 +87,70 @@ pub struct Case {
     /// Pressure sensors, water-level gauges and the surge-front tracker (`[[probe]]`, see `probes`).
     #[serde(default, rename = "probe")]
     pub probes: Vec<crate::probes::Probe>,
+    /// What the `pipeline`, `plot` and `report` stages compare with and what they show.
+    #[serde(default)]
+    pub validation: ValidationSpec,
+}
+
+/// `[validation]`: the experiment a run is judged against, the tolerances it must meet, the GUM budget
+/// shown beside it, and the snapshot times drawn as bird's-eye views.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValidationSpec {
+    /// Experiment manifest (TOML), relative to the case file's folder (e.g.
+    /// `../experiments/lobovsky2014_h300.toml`).
+    #[serde(default)]
+    pub experiment: Option<String>,
+    /// Folder of the manifest's data folders, relative to the case file's folder (default: the
+    /// `--data-dir` of the command, `../shared/experiments`).
+    #[serde(default)]
+    pub data_dir: Option<String>,
+    /// GUM budget file (TOML) whose table the report shows, relative to the case file's folder.
+    #[serde(default)]
+    pub gum_budget: Option<String>,
+    /// Times (s) of the bird's-eye views of the particles (the nearest snapshot is drawn); default:
+    /// four times spread over the run.
+    #[serde(default)]
+    pub snapshot_times_s: Vec<f64>,
+    /// The tolerances the report checks, one per metric (`[[validation.metric]]`).
+    #[serde(default, rename = "metric")]
+    pub metrics: Vec<MetricTolerance>,
+}
+
+/// Which figure of `analysis.json` a tolerance bounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Metric {
+    /// RMS of the filtered simulation minus the experiment over the common window, in the probe's unit.
+    RmsError,
+    /// Relative error of the filtered peak.
+    PeakErrorRel,
+    /// Simulated first rise minus measured first rise, s.
+    ArrivalErrorS,
+    /// Relative error of the eq. (11) time average over the window.
+    TimeAverageRel,
+}
+
+impl Metric {
+    pub fn name(self) -> &'static str {
+        match self {
+            Metric::RmsError => "rms_error",
+            Metric::PeakErrorRel => "peak_error_rel",
+            Metric::ArrivalErrorS => "arrival_error_s",
+            Metric::TimeAverageRel => "time_average_rel",
+        }
+    }
+}
+
+/// `|metric of probe| <= max_abs` is a pass.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetricTolerance {
+    /// The probe's name (a `[[probe]]` of the case with a measured series in the experiment).
+    pub probe: String,
+    pub metric: Metric,
+    /// The largest magnitude that passes, in the metric's unit.
+    pub max_abs: f64,
 }
 
 /// Particle lattice.
@@ -535,6 +599,15 @@ impl Case {
         }
     }
 
+    /// Resolves a path of the case file (`[validation]`) against the case file's folder.
+    pub fn resolve(case_file: &Path, relative: &str) -> std::path::PathBuf {
+        let p = Path::new(relative);
+        if p.is_absolute() {
+            return p.to_path_buf();
+        }
+        case_file.parent().unwrap_or(Path::new(".")).join(p)
+    }
+
     /// Checks every value against its range; the first violation is returned.
     pub fn validate(&self, origin: &str) -> Result<(), CaseError> {
         let bad = |key: &str, value: String, why: &str| CaseError::Invalid {
@@ -807,6 +880,31 @@ impl Case {
         positive("relax.kinetic_energy_jpkg", self.relax.kinetic_energy_jpkg)?;
         positive("relax.pressure_change_rel", self.relax.pressure_change_rel)?;
         in_range("relax.damping_per_s", self.relax.damping_per_s, 0.0, 1.0e4)?;
+        for (k, &t) in self.validation.snapshot_times_s.iter().enumerate() {
+            in_range(
+                &format!("validation.snapshot_times_s[{k}]"),
+                t,
+                0.0,
+                self.simulate.end_time_s,
+            )?;
+        }
+        for (k, m) in self.validation.metrics.iter().enumerate() {
+            positive(&format!("validation.metric[{k}].max_abs"), m.max_abs)?;
+            if !self.probes.iter().any(|p| p.name() == m.probe) {
+                return Err(bad(
+                    &format!("validation.metric[{k}].probe"),
+                    format!("{:?}", m.probe),
+                    "names no [[probe]] of this case; use one of the probe names",
+                ));
+            }
+        }
+        if !self.validation.metrics.is_empty() && self.validation.experiment.is_none() {
+            return Err(bad(
+                "validation.metric",
+                String::new(),
+                "tolerances need an experiment: set validation.experiment to a manifest",
+            ));
+        }
         Ok(())
     }
 }

@@ -6,6 +6,7 @@ pub mod archive;
 pub mod case;
 pub mod method;
 pub mod neighbours;
+pub mod plot;
 pub mod probes;
 pub mod relax;
 pub mod scene;

@@ -27,6 +27,8 @@ enum Command {
     Simulate(commands::simulate::SimulateArgs),
     /// Filtered probe series, eq. (11) averages, peaks and metrics against an experiment: DIR/analysis.json.
     Analyze(commands::analyze::AnalyzeArgs),
+    /// PNG plots of a run folder: DIR/plots/*.png (pressure, still water, front, levels, snapshots, solver).
+    Plot(commands::plot::PlotArgs),
     /// GUM (JCGM 100:2008) uncertainty budget from a TOML budget file.
     Gum(commands::gum::GumArgs),
     /// Student-t confidence interval (eq. 10 of Hibi et al.) of per-trial values.
@@ -51,6 +53,7 @@ fn main() {
         Command::Relax(a) => commands::relax::run(a),
         Command::Simulate(a) => commands::simulate::run(a),
         Command::Analyze(a) => commands::analyze::run(a),
+        Command::Plot(a) => commands::plot::run(a),
         Command::Gum(a) => commands::gum::run(a),
         Command::Ci(a) => commands::ci::run(a),
         Command::Inspect(a) => commands::inspect::run(a),

@@ -5,7 +5,7 @@
 
 use super::error::AnalysisError;
 use super::filter::{Filter, Window};
-use super::series::read_series;
+use super::series::{read_columns, read_series, Series};
 use super::stats::{confidence_interval, peak, time_average, ConfidenceInterval};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -61,10 +61,98 @@ pub struct MeasuredSeries {
     /// Replaces the manifest's `time_offset_s` for these files (their time origin differs).
     #[serde(default)]
     pub time_offset_s: Option<f64>,
+    /// A percentile band over many repetitions (four columns: time, lower, median, upper), scaled like
+    /// `files`; plotted around the trials.
+    #[serde(default)]
+    pub band_file: Option<String>,
+}
+
+/// A percentile band of repeated measurements, on the simulation's clock and in SI units.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Band {
+    pub t: Vec<f64>,
+    pub lower: Vec<f64>,
+    pub median: Vec<f64>,
+    pub upper: Vec<f64>,
+}
+
+impl MeasuredSeries {
+    fn read(&self, m: &Manifest, dir: &Path, file: &str) -> Result<String, AnalysisError> {
+        let path: PathBuf = dir.join(&m.data_folder).join(file);
+        std::fs::read_to_string(&path).map_err(|e| {
+            AnalysisError::Experiment(format!(
+                "experiment data {} (probe {}): {e}; give the data folder with --data-dir",
+                path.display(),
+                self.probe
+            ))
+        })
+    }
+
+    fn time(&self, m: &Manifest, t: f64) -> f64 {
+        t * m.time_scale_s + self.time_offset_s.unwrap_or(m.time_offset_s)
+    }
+
+    /// The trials of this probe, on the simulation's clock (s) and in the probe's SI unit.
+    pub fn load_trials(&self, m: &Manifest, dir: &Path) -> Result<Vec<Series>, AnalysisError> {
+        self.files
+            .iter()
+            .map(|f| {
+                let mut series = read_series(&self.read(m, dir, f)?)
+                    .map_err(|e| AnalysisError::Experiment(format!("experiment data {f}: {e}")))?;
+                for x in series.t.iter_mut() {
+                    *x = self.time(m, *x);
+                }
+                for y in series.p.iter_mut() {
+                    *y *= self.value_scale;
+                }
+                Ok(series)
+            })
+            .collect()
+    }
+
+    /// The percentile band of this probe when the manifest names one.
+    pub fn load_band(&self, m: &Manifest, dir: &Path) -> Result<Option<Band>, AnalysisError> {
+        let Some(f) = &self.band_file else {
+            return Ok(None);
+        };
+        let cols = read_columns(&self.read(m, dir, f)?, 4)
+            .map_err(|e| AnalysisError::Experiment(format!("experiment band {f}: {e}")))?;
+        let scale = |c: &Vec<f64>| c.iter().map(|v| v * self.value_scale).collect::<Vec<_>>();
+        Ok(Some(Band {
+            t: cols[0].iter().map(|&t| self.time(m, t)).collect(),
+            lower: scale(&cols[1]),
+            median: scale(&cols[2]),
+            upper: scale(&cols[3]),
+        }))
+    }
+}
+
+impl Manifest {
+    /// Reads and validates a manifest file.
+    pub fn load(path: &Path) -> Result<Manifest, AnalysisError> {
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            AnalysisError::Experiment(format!(
+                "cannot read experiment manifest {}: {e}",
+                path.display()
+            ))
+        })?;
+        toml::from_str(&text).map_err(|e| {
+            AnalysisError::Experiment(format!(
+                "experiment manifest {}: {}",
+                path.display(),
+                e.to_string().trim().replace('\n', " ")
+            ))
+        })
+    }
+
+    /// The measured series of probe `name`, if any.
+    pub fn series_of(&self, name: &str) -> Option<&MeasuredSeries> {
+        self.series.iter().find(|s| s.probe == name)
+    }
 }
 
 /// Per-probe figures of a run.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ProbeAnalysis {
     pub units: String,
     pub samples: usize,
@@ -82,7 +170,7 @@ pub struct ProbeAnalysis {
 }
 
 /// Simulation against experiment for one probe.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Comparison {
     pub trials: usize,
     pub window_s: [f64; 2],
@@ -101,11 +189,15 @@ pub struct Comparison {
 }
 
 /// analysis.json.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Analysis {
     pub run: String,
     pub experiment: Option<String>,
     pub citation: Option<String>,
+    /// The manifest file compared with, and the data directory its files were read from, so that later
+    /// stages (plot, report) read the same data.
+    pub experiment_manifest: Option<String>,
+    pub data_dir: Option<String>,
     pub probes: BTreeMap<String, ProbeAnalysis>,
 }
 
@@ -192,6 +284,8 @@ pub fn analyze(
         run: run.to_string(),
         experiment: manifest.map(|(m, _)| m.name.clone()),
         citation: manifest.map(|(m, _)| m.citation.clone()),
+        experiment_manifest: None,
+        data_dir: manifest.map(|(_, d)| d.display().to_string()),
         probes: out,
     })
 }
@@ -204,28 +298,7 @@ fn compare(
     raw: &[f64],
     filtered: &[f64],
 ) -> Result<Comparison, AnalysisError> {
-    let mut trials = Vec::new();
-    for f in &s.files {
-        let path: PathBuf = dir.join(&m.data_folder).join(f);
-        let text = std::fs::read_to_string(&path).map_err(|e| {
-            AnalysisError::Experiment(format!(
-                "experiment data {} (probe {}): {e}; give the data folder with --data-dir",
-                path.display(),
-                s.probe
-            ))
-        })?;
-        let mut series = read_series(&text).map_err(|e| {
-            AnalysisError::Experiment(format!("experiment data {}: {e}", path.display()))
-        })?;
-        let offset = s.time_offset_s.unwrap_or(m.time_offset_s);
-        for x in series.t.iter_mut() {
-            *x = *x * m.time_scale_s + offset;
-        }
-        for y in series.p.iter_mut() {
-            *y *= s.value_scale;
-        }
-        trials.push(series);
-    }
+    let trials = s.load_trials(m, dir)?;
     let lo = trials.iter().map(|e| e.t[0]).fold(t[0], f64::max);
     let hi = trials
         .iter()

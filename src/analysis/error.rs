@@ -91,6 +91,9 @@ pub enum AnalysisError {
     /// Experiment data that cannot be read or compared; the message names the file or probe.
     #[error("{0}")]
     Experiment(String),
+    /// A run folder whose files cannot be read or written; the message names the file and the remedy.
+    #[error("{0}")]
+    Run(String),
     /// A GUM budget that cannot be evaluated; the message names the input and the problem.
     #[error("{0}")]
     Budget(String),

@@ -175,6 +175,43 @@ pub fn read_series(text: &str) -> Result<Series, AnalysisError> {
     Ok(s)
 }
 
+/// Reads a table of `columns` numeric columns (the first is time, strictly increasing) in the format of
+/// [`read_series`]: blanks or commas between fields, `#` comments, an optional header line.
+pub fn read_columns(text: &str, columns: usize) -> Result<Vec<Vec<f64>>, AnalysisError> {
+    let mut out = vec![Vec::new(); columns];
+    let mut seen_content = false;
+    for (i, raw) in text.lines().enumerate() {
+        let line = i + 1;
+        let Some(c) = content(raw) else { continue };
+        let f: Vec<&str> = fields(c).collect();
+        let header = !seen_content && f.iter().all(|x| x.parse::<f64>().is_err());
+        seen_content = true;
+        if header {
+            continue;
+        }
+        if f.len() != columns {
+            return Err(AnalysisError::Parse {
+                line,
+                message: format!("expected {columns} columns, found {}", f.len()),
+            });
+        }
+        for (col, field) in out.iter_mut().zip(&f) {
+            col.push(parse_number(field, line)?);
+        }
+    }
+    if out[0].len() < 2 {
+        return Err(AnalysisError::TooFewSamples {
+            what: "a table",
+            needed: 2,
+            got: out[0].len(),
+        });
+    }
+    for col in &out[1..] {
+        check_series(&out[0], col)?;
+    }
+    Ok(out)
+}
+
 /// Reads one value per line (`#` comments and blank lines skipped; several values on a line separated
 /// by blanks or commas are also accepted).
 pub fn read_values(text: &str) -> Result<Vec<f64>, AnalysisError> {

@@ -164,7 +164,7 @@ pub fn sample_std_dev(x: &[f64]) -> Result<f64, AnalysisError> {
 
 /// A confidence interval for the mean of N trials by eq. (10) of Hibi et al.:
 /// mean -+ t_{N-1}(z) u / sqrt(N), u the experimental standard deviation (N - 1 divisor).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct ConfidenceInterval {
     /// Number of trials N.
     pub n: usize,

@@ -1,7 +1,5 @@
-use anyhow::{bail, Context};
 use clap::Args;
-use fvp::analysis::compare::{analyze, paper_filter, Manifest};
-use std::io::Write;
+use fvp::analysis::run::analyze_run;
 use std::path::PathBuf;
 
 #[derive(Args)]
@@ -17,80 +15,7 @@ pub struct AnalyzeArgs {
 }
 
 pub fn run(a: AnalyzeArgs) -> anyhow::Result<()> {
-    let h5 = a.dir.join("run.h5");
-    if !h5.exists() {
-        bail!(
-            "{} not found: run `fvp simulate` into {} first",
-            h5.display(),
-            a.dir.display()
-        );
-    }
-    let f = hdf5::File::open(&h5).with_context(|| format!("cannot open {}", h5.display()))?;
-    let names = f
-        .group("probes")
-        .and_then(|g| g.member_names())
-        .with_context(|| {
-            format!(
-                "{} holds no /probes: the case has no [[probe]]",
-                h5.display()
-            )
-        })?;
-    let mut probes = Vec::new();
-    for n in names {
-        let g = f.group(&format!("probes/{n}"))?;
-        let rows = fvp::appendable::read_rows(&g, &["time", "value"])?;
-        let units = g
-            .attr("units")
-            .and_then(|x| x.read_scalar::<hdf5::types::VarLenUnicode>())
-            .map(|u| u.as_str().to_string())
-            .unwrap_or_default();
-        probes.push((n, units, rows[0].clone(), rows[1].clone()));
-    }
-    let manifest = match &a.experiment {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
-            let m: Manifest = toml::from_str(&text).map_err(|e| {
-                anyhow::anyhow!(
-                    "experiment manifest {}: {}",
-                    p.display(),
-                    e.to_string().trim().replace('\n', " ")
-                )
-            })?;
-            Some(m)
-        }
-        None => None,
-    };
-    let res = analyze(
-        &a.dir.display().to_string(),
-        &probes,
-        manifest.as_ref().map(|m| (m, a.data_dir.as_path())),
-    )?;
-    let json = a.dir.join("analysis.json");
-    std::fs::write(&json, serde_json::to_string_pretty(&res)? + "\n")
-        .with_context(|| format!("cannot write {}", json.display()))?;
-    // The raw and filtered series side by side.
-    let csv = a.dir.join("filtered.csv");
-    let mut w = std::io::BufWriter::new(std::fs::File::create(&csv)?);
-    if let Some((_, _, t, _)) = probes.first() {
-        let filtered: Vec<Vec<f64>> = probes
-            .iter()
-            .map(|(_, _, t, v)| paper_filter(t).apply(t, v).map(|f| f.values))
-            .collect::<Result<_, _>>()?;
-        let head: Vec<String> = probes
-            .iter()
-            .flat_map(|(n, u, _, _)| [format!("{n}_{u}"), format!("{n}_filtered_{u}")])
-            .collect();
-        writeln!(w, "time_s,{}", head.join(","))?;
-        for k in 0..t.len() {
-            let mut line = format!("{:.7}", t[k]);
-            for (j, (_, _, _, v)) in probes.iter().enumerate() {
-                line.push_str(&format!(",{:.6e},{:.6e}", v[k], filtered[j][k]));
-            }
-            writeln!(w, "{line}")?;
-        }
-    }
-    w.flush()?;
+    let res = analyze_run(&a.dir, a.experiment.as_deref(), &a.data_dir)?;
     println!(
         "analyze {}{}",
         a.dir.display(),
@@ -124,6 +49,10 @@ pub fn run(a: AnalyzeArgs) -> anyhow::Result<()> {
         }
         println!();
     }
-    println!("  wrote {} and {}", json.display(), csv.display());
+    println!(
+        "  wrote {} and {}",
+        a.dir.join("analysis.json").display(),
+        a.dir.join("filtered.csv").display()
+    );
     Ok(())
 }

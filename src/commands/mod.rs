@@ -3,5 +3,6 @@ pub mod analyze;
 pub mod ci;
 pub mod gum;
 pub mod inspect;
+pub mod plot;
 pub mod relax;
 pub mod simulate;

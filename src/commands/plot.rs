@@ -1,0 +1,25 @@
+use clap::Args;
+use fvp::plot::{plot_dir, PlotOptions};
+use std::path::PathBuf;
+
+#[derive(Args)]
+pub struct PlotArgs {
+    /// A run folder (relax.h5 and/or run.h5, analysis.json).
+    pub dir: PathBuf,
+    /// Folder holding the experiment manifest's data folders (default: the one analysis.json names).
+    #[arg(long)]
+    pub data_dir: Option<PathBuf>,
+}
+
+pub fn run(a: PlotArgs) -> anyhow::Result<()> {
+    let opts = PlotOptions {
+        data_dir: a.data_dir,
+        ..PlotOptions::default()
+    };
+    let files = plot_dir(&a.dir, &opts)?;
+    println!("plot {}: {} PNG file(s)", a.dir.display(), files.len());
+    for f in &files {
+        println!("  {}: {}", f.file, f.title);
+    }
+    Ok(())
+}
