@@ -1,9 +1,12 @@
-# fvp: set-up, tests and the demo. `make demo` runs the main job, `make test` the test suite; both install
-# what they need first (`make setup`).
+# fvp: set-up, tests and the main job. `make pipeline` runs the default case end to end (relax, dam break,
+# analysis, plots, report), `make test` the test suite; both install what they need first (`make setup`).
+# `make reports` regenerates the reports kept under reports/.
 CARGO ?= cargo
 SUDO := $(shell [ "$$(id -u)" = 0 ] || command -v sudo >/dev/null 2>&1 && [ "$$(id -u)" != 0 ] && echo sudo)
 
-.PHONY: setup test demo lint bench
+.PHONY: setup test demo pipeline reports lint bench
+
+DEFAULT_CASE := cases/lobovsky_h300_2d_coarse.toml
 
 setup:
 	@if ! pkg-config --exists hdf5 2>/dev/null; then \
@@ -25,8 +28,15 @@ lint:
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets -- -D warnings
 
-demo: setup
-	$(CARGO) run --release -- relax cases/still_water_x2.toml --force
+pipeline: setup
+	$(CARGO) run --release -- pipeline $(DEFAULT_CASE)
+
+demo: pipeline
+
+# The reports kept in the repository, as the current code produces them (never edited by hand).
+reports: setup
+	$(CARGO) run --release -- pipeline $(DEFAULT_CASE) --publish reports/lobovsky_h300_2d_coarse
+	$(CARGO) run --release -- pipeline cases/lobovsky_h300_2d.toml --publish reports/lobovsky_h300_2d
 
 bench: setup
 	$(CARGO) run --release --example bench_relax -- cases/still_water_x4.toml 300 50

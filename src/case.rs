@@ -605,7 +605,28 @@ impl Case {
         if p.is_absolute() {
             return p.to_path_buf();
         }
-        case_file.parent().unwrap_or(Path::new(".")).join(p)
+        // Lexical clean-up of `dir/../x`, so that reports show `experiments/x`, not `cases/../experiments/x`.
+        let mut out = std::path::PathBuf::new();
+        for c in case_file
+            .parent()
+            .unwrap_or(Path::new(""))
+            .join(p)
+            .components()
+        {
+            match c {
+                std::path::Component::ParentDir
+                    if matches!(
+                        out.components().next_back(),
+                        Some(std::path::Component::Normal(_))
+                    ) =>
+                {
+                    out.pop();
+                }
+                std::path::Component::CurDir => {}
+                other => out.push(other),
+            }
+        }
+        out
     }
 
     /// Checks every value against its range; the first violation is returned.
@@ -911,6 +932,22 @@ impl Case {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn validation_paths_resolve_against_the_case_files_folder() {
+        let r = |case: &str, rel: &str| Case::resolve(Path::new(case), rel);
+        assert_eq!(
+            r("cases/a.toml", "../experiments/m.toml"),
+            Path::new("experiments/m.toml")
+        );
+        assert_eq!(r("a.toml", "m.toml"), Path::new("m.toml"));
+        assert_eq!(
+            r("/x/cases/a.toml", "./m.toml"),
+            Path::new("/x/cases/m.toml")
+        );
+        assert_eq!(r("a.toml", "../m.toml"), Path::new("../m.toml"));
+        assert_eq!(r("cases/a.toml", "/abs/m.toml"), Path::new("/abs/m.toml"));
+    }
+
     use super::*;
 
     const BASE: &str = r#"

@@ -29,6 +29,10 @@ enum Command {
     Analyze(commands::analyze::AnalyzeArgs),
     /// PNG plots of a run folder: DIR/plots/*.png (pressure, still water, front, levels, snapshots, solver).
     Plot(commands::plot::PlotArgs),
+    /// Validation report of a run folder: DIR/report.md (case, provenance, metrics, GUM budget, plots).
+    Report(commands::report::ReportArgs),
+    /// All stages in order (relax, simulate, analyze, plot, report), reusing those whose inputs are unchanged.
+    Pipeline(commands::pipeline::PipelineArgs),
     /// GUM (JCGM 100:2008) uncertainty budget from a TOML budget file.
     Gum(commands::gum::GumArgs),
     /// Student-t confidence interval (eq. 10 of Hibi et al.) of per-trial values.
@@ -54,6 +58,8 @@ fn main() {
         Command::Simulate(a) => commands::simulate::run(a),
         Command::Analyze(a) => commands::analyze::run(a),
         Command::Plot(a) => commands::plot::run(a),
+        Command::Report(a) => commands::report::run(a),
+        Command::Pipeline(a) => commands::pipeline::run(a),
         Command::Gum(a) => commands::gum::run(a),
         Command::Ci(a) => commands::ci::run(a),
         Command::Inspect(a) => commands::inspect::run(a),

@@ -5,7 +5,7 @@
 //! by the case's stop rule ([`crate::case::RelaxSpec`]).
 
 use crate::case::Case;
-use crate::scene::Scene;
+use crate::scene::{Kind, Scene};
 use crate::sim::{Params, SimError, Simulation, StepReport};
 use serde::Serialize;
 
@@ -378,4 +378,98 @@ impl RelaxOutcome {
             threads: rayon::current_num_threads(),
         }
     }
+}
+
+/// What can stop the relax stage from writing its files.
+#[derive(Debug, thiserror::Error)]
+pub enum RelaxError {
+    #[error("{0} exists already: pass --force to replace it, or -o DIR to write elsewhere")]
+    Exists(String),
+    #[error("cannot write {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Archive(#[from] crate::archive::ArchiveError),
+}
+
+/// A relaxation written to its folder.
+pub struct RelaxRun {
+    pub outcome: RelaxOutcome,
+    pub summary: RelaxSummary,
+    pub h5: std::path::PathBuf,
+    pub json: std::path::PathBuf,
+}
+
+/// The relax stage: relaxes `case` and writes `dir/relax.h5` (the settled layout in `/Step#0`, the walls
+/// in `/static`, the history in `/series`) and `dir/relax.json`. The archive is written under a
+/// temporary name and renamed when complete, so relax.h5 is never half-written. A relaxation that
+/// stopped early (instability) is still written, with its error in `outcome.error`.
+pub fn relax_to_dir(
+    case: &Case,
+    text: &str,
+    dir: &std::path::Path,
+    force: bool,
+    on_step: impl FnMut(&StepReport, &Simulation),
+) -> Result<RelaxRun, RelaxError> {
+    use crate::archive::{ArchiveWriter, Provenance};
+    let h5 = dir.join("relax.h5");
+    if h5.exists() && !force {
+        return Err(RelaxError::Exists(h5.display().to_string()));
+    }
+    let io = |p: &std::path::Path| {
+        let path = p.display().to_string();
+        move |source| RelaxError::Io { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let start = std::time::Instant::now();
+    let outcome = relax(case, on_step);
+    let summary = outcome.summary(case, start.elapsed().as_secs_f64());
+    let summary_json = serde_json::to_string_pretty(&summary).expect("plain data serialises");
+    let tmp = dir.join("relax.h5.tmp");
+    {
+        let mut w = ArchiveWriter::create(
+            &tmp,
+            "fvp-relax",
+            case.dimension.into(),
+            text,
+            &Provenance::here(None),
+        )?;
+        let p = &outcome.sim.scene.particles;
+        w.write_static(p, false)?;
+        w.write_step(
+            outcome.sim.time,
+            outcome.sim.steps,
+            case.time.dt_s,
+            p,
+            |k| k == Kind::Fluid || k == Kind::Gate,
+        )?;
+        let h = &outcome.history;
+        let col = |f: &dyn Fn(&RelaxSample) -> f64| h.iter().map(f).collect::<Vec<f64>>();
+        w.write_series(&[
+            ("time", "s", col(&|s| s.report_time_s)),
+            ("dt", "s", col(&|s| s.dt_s)),
+            ("solver_iterations", "1", col(&|s| s.iterations as f64)),
+            ("solver_residual", "1", col(&|s| s.residual)),
+            ("kinetic_energy", "J", col(&|s| s.kinetic_energy_j)),
+            ("max_speed", "m/s", col(&|s| s.max_speed_mps)),
+            ("fit_bottom_pressure", "Pa", col(&|s| s.fit_bottom_pa)),
+            (
+                "bottom_particle_pressure",
+                "Pa",
+                col(&|s| s.bottom_particle_pa),
+            ),
+        ])?;
+        w.root_attr("summary_json", &summary_json)?;
+    }
+    std::fs::rename(&tmp, &h5).map_err(io(&h5))?;
+    let json = dir.join("relax.json");
+    std::fs::write(&json, summary_json + "\n").map_err(io(&json))?;
+    Ok(RelaxRun {
+        outcome,
+        summary,
+        h5,
+        json,
+    })
 }

@@ -179,7 +179,8 @@ pub struct Comparison {
     /// (filtered simulated peak - measured peak) / measured peak, peaks within the window.
     pub peak_error_rel: f64,
     pub measured_peak: f64,
-    /// Simulated first rise minus measured first rise, s.
+    /// Simulated first rise minus measured first rise, s: the first times the raw simulation and the
+    /// first trial exceed 10 % of the measured peak.
     pub arrival_error_s: Option<f64>,
     /// Eq. (11) over the window: simulation (filtered) and experiment (mean of the trials).
     pub time_average_pa: f64,
@@ -206,10 +207,11 @@ fn first_rise(t: &[f64], p: &[f64]) -> Option<f64> {
     if pk <= 0.0 {
         return None;
     }
-    t.iter()
-        .zip(p)
-        .find(|(_, &v)| v > 0.1 * pk)
-        .map(|(&t, _)| t)
+    first_above(t, p, 0.1 * pk)
+}
+
+fn first_above(t: &[f64], p: &[f64], level: f64) -> Option<f64> {
+    t.iter().zip(p).find(|(_, &v)| v > level).map(|(&t, _)| t)
 }
 
 fn interp(x: f64, t: &[f64], v: &[f64]) -> f64 {
@@ -341,8 +343,18 @@ fn compare(
         })
         .sum::<f64>()
         / trials.len() as f64;
-    let sim_rise = first_rise(t, raw);
-    let exp_rise = first_rise(&trials[0].t, &trials[0].p);
+    // Arrival: both series cross the same level, 10 % of the measured peak. A level relative to each
+    // series' own peak would make the simulation's raw impact spike (often ten times the measured peak)
+    // delay its own rise.
+    let level = 0.1 * exp_peak;
+    let (sim_rise, exp_rise) = if exp_peak > 0.0 {
+        (
+            first_above(t, raw, level),
+            first_above(&trials[0].t, &trials[0].p, level),
+        )
+    } else {
+        (None, None)
+    };
     let averages: Vec<f64> = trials
         .iter()
         .map(|e| time_average(&e.t, &e.p, w0, w1))

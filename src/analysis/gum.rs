@@ -1278,7 +1278,9 @@ fn format_dof(nu: f64, given: bool) -> String {
 impl BudgetResult {
     /// The budget as an aligned text table (input, estimate, u, type, distribution, c, c*u, dof,
     /// share %) followed by the u_c, nu_eff, k and U lines, with 4 significant digits.
-    pub fn to_table(&self) -> String {
+    /// The budget's rows: a header, then one row per input (estimate, u, type, distribution, c, c u, dof,
+    /// share of u_c^2).
+    pub fn rows(&self) -> Vec<Vec<String>> {
         let unit = if self.unit.is_empty() {
             String::new()
         } else {
@@ -1320,10 +1322,16 @@ impl BudgetResult {
                 },
             ]);
         }
-        let ncol = rows[0].len();
-        let widths: Vec<usize> = (0..ncol)
-            .map(|j| rows.iter().map(|r| r[j].chars().count()).max().unwrap_or(0))
-            .collect();
+        rows
+    }
+
+    /// The title and the measurand line above the table.
+    pub fn heading(&self) -> String {
+        let unit = if self.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", self.unit)
+        };
         let mut out = String::new();
         if !self.title.is_empty() {
             out.push_str(&self.title);
@@ -1344,33 +1352,17 @@ impl BudgetResult {
         if let Some(m) = &self.model {
             out.push_str(&format!(", model {} = {m}", self.measurand));
         }
-        out.push_str("\n\n");
-        for (i, r) in rows.iter().enumerate() {
-            let mut line = String::new();
-            for j in 0..ncol {
-                let cell = &r[j];
-                let pad = widths[j] - cell.chars().count();
-                // text columns left-aligned, numbers right-aligned
-                if j == 0 || j == 3 || j == 4 {
-                    line.push_str(cell);
-                    line.push_str(&" ".repeat(pad));
-                } else {
-                    line.push_str(&" ".repeat(pad));
-                    line.push_str(cell);
-                }
-                if j + 1 < ncol {
-                    line.push_str("  ");
-                }
-            }
-            out.push_str(line.trim_end());
-            out.push('\n');
-            if i == 0 {
-                let total: usize = widths.iter().sum::<usize>() + 2 * (ncol - 1);
-                out.push_str(&"-".repeat(total));
-                out.push('\n');
-            }
-        }
-        out.push('\n');
+        out
+    }
+
+    /// The lines below the table: correlations, u_c, nu_eff, k, U.
+    pub fn footer(&self) -> String {
+        let unit = if self.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", self.unit)
+        };
+        let mut out = String::new();
         for c in &self.correlations {
             out.push_str(&format!(
                 "correlation r({}, {}) = {}\n",
@@ -1430,6 +1422,62 @@ impl BudgetResult {
                 "* degrees of freedom not given; taken as infinite for: {}\n",
                 self.dof_assumed_infinite.join(", ")
             ));
+        }
+        out
+    }
+
+    /// The budget as a fixed-width text table (what `fvp gum` prints).
+    pub fn to_table(&self) -> String {
+        let rows = self.rows();
+        let ncol = rows[0].len();
+        let widths: Vec<usize> = (0..ncol)
+            .map(|j| rows.iter().map(|r| r[j].chars().count()).max().unwrap_or(0))
+            .collect();
+        let mut out = self.heading();
+        out.push_str("\n\n");
+        for (i, r) in rows.iter().enumerate() {
+            let mut line = String::new();
+            for j in 0..ncol {
+                let cell = &r[j];
+                let pad = widths[j] - cell.chars().count();
+                // text columns left-aligned, numbers right-aligned
+                if j == 0 || j == 3 || j == 4 {
+                    line.push_str(cell);
+                    line.push_str(&" ".repeat(pad));
+                } else {
+                    line.push_str(&" ".repeat(pad));
+                    line.push_str(cell);
+                }
+                if j + 1 < ncol {
+                    line.push_str("  ");
+                }
+            }
+            out.push_str(line.trim_end());
+            out.push('\n');
+            if i == 0 {
+                let total: usize = widths.iter().sum::<usize>() + 2 * (ncol - 1);
+                out.push_str(&"-".repeat(total));
+                out.push('\n');
+            }
+        }
+        out.push('\n');
+        out.push_str(&self.footer());
+        out
+    }
+
+    /// The budget as a Markdown table with the footer lines as a list (for `report.md`).
+    pub fn to_markdown(&self) -> String {
+        let rows = self.rows();
+        let mut out = format!("{}\n\n", self.heading().replace('\n', "  \n"));
+        for (i, r) in rows.iter().enumerate() {
+            out.push_str(&format!("| {} |\n", r.join(" | ")));
+            if i == 0 {
+                out.push_str(&format!("|{}\n", "---|".repeat(r.len())));
+            }
+        }
+        out.push('\n');
+        for line in self.footer().lines() {
+            out.push_str(&format!("- `{}`\n", line.trim()));
         }
         out
     }

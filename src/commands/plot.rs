@@ -9,12 +9,19 @@ pub struct PlotArgs {
     /// Folder holding the experiment manifest's data folders (default: the one analysis.json names).
     #[arg(long)]
     pub data_dir: Option<PathBuf>,
+    /// Image width, pixels.
+    #[arg(long, default_value_t = PlotOptions::default().width)]
+    pub width: u32,
+    /// Image height, pixels (the bird's-eye views may be lower, to keep the tank's proportions).
+    #[arg(long, default_value_t = PlotOptions::default().height)]
+    pub height: u32,
 }
 
 pub fn run(a: PlotArgs) -> anyhow::Result<()> {
     let opts = PlotOptions {
+        width: a.width,
+        height: a.height,
         data_dir: a.data_dir,
-        ..PlotOptions::default()
     };
     let files = plot_dir(&a.dir, &opts)?;
     println!("plot {}: {} PNG file(s)", a.dir.display(), files.len());

@@ -1,12 +1,11 @@
+use super::progress::StageBar;
 use anyhow::{bail, Context};
 use clap::Args;
 use fvp::case::Case;
-use fvp::simulate::{simulate, SimulateOptions};
-use indicatif::{ProgressBar, ProgressStyle};
+use fvp::simulate::{simulate, SimulateOptions, SimulateOutcome};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Instant;
 
 #[derive(Args)]
 pub struct SimulateArgs {
@@ -43,35 +42,37 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
             .context("cannot install the Ctrl-C handler")?;
     }
-    let end = case.simulate.end_time_s;
-    let bar = ProgressBar::new((end * 1e4).round() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("simulate {bar:30} {msg} [{elapsed_precise} < {eta_precise}]")
-            .expect("valid template"),
-    );
-    let mut last = Instant::now();
-    let (mut steps, mut t_last) = (0u64, Instant::now());
     let opts = SimulateOptions {
         out_dir: dir.clone(),
         from,
         force: a.force,
         resume: a.resume,
     };
-    let out = simulate(&case, &text, &opts, &stop, |rep, _| {
-        steps += 1;
-        if last.elapsed().as_millis() > 250 {
-            let rate = steps as f64 / t_last.elapsed().as_secs_f64();
-            bar.set_position((rep.time * 1e4) as u64);
-            bar.set_message(format!(
-                "t = {:.4} s, {:.1} steps/s, {} CG iterations",
-                rep.time, rate, rep.pressure.iterations
-            ));
-            last = Instant::now();
-            steps = 0;
-            t_last = Instant::now();
-        }
-    })?;
-    bar.finish_and_clear();
+    let mut bar = StageBar::new("simulate");
+    bar.stage("simulate", case.simulate.end_time_s);
+    let out = simulate(&case, &text, &opts, &stop, |rep, _| bar.step(rep));
+    bar.finish();
+    let out = out?;
+    print_summary(&out, &dir);
+    if let Some(e) = &out.error {
+        bail!(
+            "the run stopped at t = {:.4} s: {e} (everything up to it is in {}/run.h5)",
+            out.summary.run.sim_time_s,
+            dir.display()
+        );
+    }
+    if out.summary.interrupted {
+        eprintln!(
+            "interrupted at t = {:.4} s; the archive holds everything up to it",
+            out.summary.run.sim_time_s
+        );
+        std::process::exit(130);
+    }
+    Ok(())
+}
+
+/// The stage's summary on standard output.
+pub fn print_summary(out: &SimulateOutcome, dir: &Path) {
     let s = &out.summary;
     println!(
         "simulate {}: {} fluid + {} wall particles from {}, {} steps to t = {:.4} s in {:.1} s ({:.3e} particle-steps/s)",
@@ -103,19 +104,4 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         "  wrote {}/run.h5, run.xdmf, probes.csv, simulate.json",
         dir.display()
     );
-    if let Some(e) = &out.error {
-        bail!(
-            "the run stopped at t = {:.4} s: {e} (everything up to it is in {}/run.h5)",
-            s.run.sim_time_s,
-            dir.display()
-        );
-    }
-    if s.interrupted {
-        eprintln!(
-            "interrupted at t = {:.4} s; the archive holds everything up to it",
-            s.run.sim_time_s
-        );
-        std::process::exit(130);
-    }
-    Ok(())
 }

@@ -3,7 +3,7 @@
 //! geometry is refused; a run killed with SIGKILL leaves a readable archive. The case clips negative
 //! pressures (METHOD.md section 6): in paper mode this coarse 2D surge blows up at the wall impact.
 
-use super::support::{assert_refuses_overwrite, fvp, fvp_ok};
+use super::support::{assert_refuses_overwrite, fvp, fvp_ok, write_case};
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -47,12 +47,6 @@ x_m = 0.1
 kind = "front"
 name = "front"
 "#;
-
-fn write_case(dir: &Path, text: &str) -> std::path::PathBuf {
-    let p = dir.join("case.toml");
-    std::fs::write(&p, text).unwrap();
-    p
-}
 
 #[test]
 fn dam_break_writes_its_archive_and_summaries() {

@@ -38,3 +38,10 @@ pub fn assert_refuses_overwrite(stage: &str, case: &Path, out: &Path) {
     );
     assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
 }
+
+/// Writes case text to `dir/case.toml` and returns its path.
+pub fn write_case(dir: &Path, text: &str) -> std::path::PathBuf {
+    let p = dir.join("case.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}

@@ -1,0 +1,337 @@
+//! The panel of one probe's history against the experiment, shared by the pressure, level and front
+//! plots: the raw simulated series (thin), optionally its filtered form (thick, the paper's 500-step
+//! moving average), the experiment's trials and its percentile band, in SI or in the experiment's
+//! nondimensional units.
+
+use super::style::{
+    downsample, experiment_colour, span, Curve, Mark, Panel, Shade, BAND, DRAW_COLUMNS,
+    SIM_FILTERED, SIM_RAW,
+};
+use super::Measured;
+use crate::analysis::compare::paper_filter;
+use crate::analysis::Window;
+use crate::archive::ProbeRecord;
+use plotters::style::Color;
+
+/// How values are shown on an axis: value * factor, with the axis text.
+#[derive(Debug, Clone)]
+pub(crate) struct Scale {
+    pub factor: f64,
+    pub label: String,
+    /// The unit of the shown values ("" when nondimensional).
+    pub unit: String,
+}
+
+impl Scale {
+    /// `v` (SI) as shown, with its unit.
+    pub fn show(&self, v: f64) -> String {
+        let n = short(v * self.factor);
+        if self.unit.is_empty() {
+            n
+        } else {
+            format!("{n} {}", self.unit)
+        }
+    }
+}
+
+/// The SI display of `quantity` (e.g. "pressure p") in `units`: kPa for pressures of 10 kPa and more.
+pub(crate) fn si_scale(quantity: &str, units: &str, max_abs: f64) -> Scale {
+    let (factor, unit) = match units {
+        "Pa" if max_abs >= 1e4 => (1e-3, "kPa"),
+        "" => (1.0, "1"),
+        u => (1.0, u),
+    };
+    Scale {
+        factor,
+        label: format!("{quantity} ({unit})"),
+        unit: unit.to_string(),
+    }
+}
+
+/// A number in at most 4 significant figures, without trailing zeros.
+pub(crate) fn short(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let digits = (3 - v.abs().log10().floor() as i32).clamp(0, 8) as usize;
+    let s = format!("{v:.digits$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+/// Where probe `name` of the case is, in words (e.g. "z = 3 mm on the wall at x = 1.61 m").
+pub(crate) fn probe_place(case: Option<&crate::case::Case>, name: &str) -> Option<String> {
+    use crate::probes::Probe;
+    let probe = case?.probes.iter().find(|p| p.name() == name)?;
+    Some(match probe {
+        Probe::Pressure(s) => format!(
+            "z = {} mm on the wall at x = {} m",
+            short(s.centre_m[2] * 1e3),
+            short(s.centre_m[0])
+        ),
+        Probe::Level(g) => format!("x = {} m", short(g.x_m)),
+        Probe::Front(f) => format!("from x = {} m", short(f.origin_m.unwrap_or(0.0))),
+    })
+}
+
+/// What to draw of one probe.
+pub(crate) struct History<'a> {
+    pub record: &'a ProbeRecord,
+    pub measured: Option<&'a Measured>,
+    /// The quantity and its symbol, e.g. ("pressure", "p").
+    pub quantity: &'a str,
+    pub symbol: &'a str,
+    /// Draw the filtered series.
+    pub filtered: bool,
+    /// Cut the y axis at a few times the filtered and measured maxima when the raw series spikes.
+    pub clip_raw: bool,
+    /// Show the experiment's nondimensional units (when there is an experiment).
+    pub nondim: bool,
+    /// How the trials are drawn.
+    pub trial_mark: Mark,
+}
+
+/// The panel and what its caption should say.
+pub(crate) struct HistoryPanel {
+    pub panel: Panel,
+    /// Where the y axis cuts the raw series, e.g. "cut at 18.5 kPa; it peaks at 79.2 kPa at t = 0.447 s".
+    pub clipped: Option<String>,
+    /// The filter drawn, e.g. "±500-step moving average".
+    pub filter: Option<String>,
+    /// Why the filtered series is missing when it was asked for.
+    pub filter_error: Option<String>,
+    /// The axes in the experiment's units, e.g. "t* = t / 0.1749 s and h* = h / 0.3 m".
+    pub nondim: Option<String>,
+}
+
+/// The upper end of the y axis when the raw series is cut: this many times the largest filtered or
+/// measured value.
+const CLIP_FACTOR: f64 = 1.6;
+
+fn filter_text(w: Window) -> String {
+    match w {
+        Window::Steps(h) => format!("±{h}-step moving average"),
+        Window::Seconds(h) => format!("±{} ms moving average", short(h * 1e3)),
+    }
+}
+
+impl History<'_> {
+    fn scales(&self, max_abs: f64) -> (Scale, Scale, bool) {
+        match self.measured.filter(|_| self.nondim) {
+            Some(m) => (
+                Scale {
+                    factor: 1.0 / m.time_scale_s,
+                    label: format!("t* = t / {} s", short(m.time_scale_s)),
+                    unit: String::new(),
+                },
+                Scale {
+                    factor: 1.0 / m.value_scale,
+                    label: format!(
+                        "{0}* = {0} / {1} {2}",
+                        self.symbol,
+                        short(m.value_scale),
+                        self.record.units
+                    ),
+                    unit: String::new(),
+                },
+                true,
+            ),
+            None => (
+                Scale {
+                    factor: 1.0,
+                    label: "time t (s)".into(),
+                    unit: "s".into(),
+                },
+                si_scale(
+                    &format!("{} {}", self.quantity, self.symbol),
+                    &self.record.units,
+                    max_abs,
+                ),
+                false,
+            ),
+        }
+    }
+
+    /// Builds the panel.
+    pub fn panel(&self) -> HistoryPanel {
+        let r = self.record;
+        let mut filter_error = None;
+        let mut clipped = None;
+        let filtered = if self.filtered {
+            match paper_filter(&r.time).apply(&r.time, &r.value) {
+                Ok(f) => Some((f.values, filter_text(f.window))),
+                Err(e) => {
+                    filter_error = Some(e.to_string());
+                    None
+                }
+            }
+        } else {
+            None
+        };
+        let measured = self.measured;
+        let raw_span = span(r.value.iter().copied());
+        // Scale of everything but the raw spikes: filtered, trials, band.
+        let mut base: Vec<f64> = Vec::new();
+        if let Some((f, _)) = &filtered {
+            base.extend(f.iter().copied());
+        }
+        if let Some(m) = measured {
+            base.extend(m.trials.iter().flat_map(|s| s.p.iter().copied()));
+            if let Some(b) = &m.band {
+                base.extend(b.upper.iter().chain(&b.lower).copied());
+            }
+        }
+        let base_span = span(base.iter().copied());
+        let max_abs = [raw_span, base_span]
+            .iter()
+            .flatten()
+            .map(|s| s.0.abs().max(s.1.abs()))
+            .fold(0.0, f64::max);
+        let (ts, vs, nondim) = self.scales(if self.clip_raw {
+            base_span
+                .map(|s| s.0.abs().max(s.1.abs()))
+                .unwrap_or(max_abs)
+        } else {
+            max_abs
+        });
+        let pts = |t: &[f64], v: &[f64]| -> Vec<(f64, f64)> {
+            downsample(t, v, DRAW_COLUMNS)
+                .into_iter()
+                .map(|(a, b)| (a * ts.factor, b * vs.factor))
+                .collect()
+        };
+        let mut panel = Panel::new(ts.label.clone(), vs.label.clone());
+        let t_range = span(r.time.iter().copied()).map(|(a, b)| (a * ts.factor, b * ts.factor));
+        panel.x_range = t_range;
+
+        // The y range: cut above a few times the filtered/measured maximum when the raw series exceeds it.
+        let mut raw_label = "simulation, raw".to_string();
+        if let (true, Some(b), Some(rs)) = (self.clip_raw, base_span, raw_span) {
+            let top = CLIP_FACTOR * b.1.max(0.0);
+            if rs.1 > top && top > 0.0 {
+                let floor = b.0.min(0.0).min(rs.0.max(-0.15 * top));
+                let lo = floor - 0.03 * (top - floor);
+                panel.y_range = Some((lo * vs.factor, top * vs.factor));
+                let (cut, peak) = (vs.show(top), vs.show(rs.1));
+                raw_label = format!("simulation, raw (clipped at {cut}; peak {peak})");
+                let at = r
+                    .value
+                    .iter()
+                    .zip(&r.time)
+                    .filter(|(v, _)| v.is_finite())
+                    .fold(
+                        (f64::MIN, 0.0),
+                        |a, (&v, &t)| if v > a.0 { (v, t) } else { a },
+                    )
+                    .1;
+                clipped = Some(format!(
+                    "cut at {cut}, {CLIP_FACTOR} times the largest filtered or measured value; it peaks at {peak} at t = {} s",
+                    short(at)
+                ));
+            }
+        }
+
+        if let Some(m) = measured {
+            if let Some(b) = &m.band {
+                let x: Vec<f64> = b.t.iter().map(|t| t * ts.factor).collect();
+                let scale = |v: &[f64]| v.iter().map(|y| y * vs.factor).collect::<Vec<f64>>();
+                // Thin the band like a line: keep the envelope per column.
+                let stride = (b.t.len() / (2 * DRAW_COLUMNS)).max(1);
+                let thin = |v: Vec<f64>, hi: bool| -> Vec<f64> {
+                    v.chunks(stride)
+                        .map(|c| {
+                            c.iter()
+                                .copied()
+                                .fold(if hi { f64::MIN } else { f64::MAX }, |a, y| {
+                                    if hi {
+                                        a.max(y)
+                                    } else {
+                                        a.min(y)
+                                    }
+                                })
+                        })
+                        .collect()
+                };
+                panel.shades.push(Shade {
+                    label: "experiment, percentile band".into(),
+                    colour: BAND.mix(0.35),
+                    x: x.iter().step_by(stride).copied().collect(),
+                    lower: thin(scale(&b.lower), false),
+                    upper: thin(scale(&b.upper), true),
+                });
+                panel.curves.push(Curve::new(
+                    "experiment, band median",
+                    BAND,
+                    Mark::Dashed(2),
+                    pts(&b.t, &b.median),
+                ));
+            }
+        }
+        // With a filtered curve the raw one is the thin background; alone it is the simulation's line,
+        // drawn over the experiment.
+        let raw = if self.filtered {
+            Curve::new(raw_label, SIM_RAW, Mark::Line(1), pts(&r.time, &r.value))
+        } else {
+            Curve::new(
+                "simulation",
+                SIM_FILTERED,
+                Mark::Line(2),
+                pts(&r.time, &r.value),
+            )
+        };
+        let mut raw = Some(raw);
+        if self.filtered {
+            panel.curves.extend(raw.take());
+        }
+        if let Some(m) = measured {
+            for (k, s) in m.trials.iter().enumerate() {
+                let label = if m.trials.len() == 1 {
+                    "experiment".to_string()
+                } else {
+                    format!("experiment, trial {}", k + 1)
+                };
+                panel.curves.push(Curve::new(
+                    label,
+                    experiment_colour(k),
+                    self.trial_mark,
+                    pts(&s.t, &s.p),
+                ));
+            }
+        }
+        panel.curves.extend(raw);
+        if let Some((f, text)) = &filtered {
+            panel.curves.push(Curve::new(
+                format!("simulation, filtered ({text})"),
+                SIM_FILTERED,
+                Mark::Line(3),
+                pts(&r.time, f),
+            ));
+        }
+        HistoryPanel {
+            panel,
+            clipped,
+            filter: filtered.map(|f| f.1),
+            filter_error,
+            nondim: nondim.then(|| format!("{} and {}", ts.label, vs.label)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn short_numbers_and_si_scales() {
+        assert_eq!(short(0.174874), "0.1749");
+        assert_eq!(short(2943.0), "2943");
+        assert_eq!(short(45123.4), "45123");
+        assert_eq!(short(0.3), "0.3");
+        assert_eq!(si_scale("pressure p", "Pa", 2e4).label, "pressure p (kPa)");
+        assert_eq!(si_scale("pressure p", "Pa", 2e3).factor, 1.0);
+        assert_eq!(si_scale("level h", "m", 0.3).label, "level h (m)");
+    }
+}
