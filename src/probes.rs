@@ -37,8 +37,9 @@ use thiserror::Error;
 /// How far a probe position may lie outside the tank's inner box and still be accepted, m.
 pub const POSITION_TOLERANCE_M: f64 = 1e-3;
 
-/// Height of the band above the floor in which the front tracker looks for fluid, in spacings D.
-pub const FRONT_BAND_OVER_SPACING: f64 = 2.0;
+/// Height of the band above the floor in which the front tracker looks for the tip, in spacings D: the
+/// lowest three particle layers, so that a tongue a few particles thick counts as on the floor.
+pub const FRONT_BAND_OVER_SPACING: f64 = 3.0;
 
 /// Largest gap along the tracked direction (front) or along z (level) that still counts as connected
 /// water, in spacings D. Fluid beyond such a gap (droplets, detached jets) is ignored.
@@ -153,12 +154,13 @@ pub struct LevelGauge {
 
 /// The surge-front tracker: how far the water has run along a direction over the floor.
 ///
-/// The tracker reads the fluid particles in the band z < [`FRONT_BAND_OVER_SPACING`] D above the floor
-/// and projects them on the unit direction e: s_j = x_j . e. Sorted by s, they split into groups wherever
-/// two consecutive values differ by more than [`CONNECTED_GAP_OVER_SPACING`] D; the group with the most
-/// particles (the farther one on a tie) is the water body, so droplets and detached jets ahead of it are
-/// ignored. The value is the body's largest s plus D/2 (its face), minus `origin_m`, in m; 0 when no
-/// fluid is near the floor.
+/// The fluid particles split into connected bodies: two particles closer than
+/// [`CONNECTED_GAP_OVER_SPACING`] D belong to the same body. The body with the most particles (the
+/// farther-reaching one on a tie) is the water; droplets and jets detached from it are ignored, while a
+/// thin tongue running ahead stays part of it even where it lifts off the floor between particles. The
+/// value is the largest s_j = x_j . e (e the unit direction) over that body's particles in the band
+/// z < [`FRONT_BAND_OVER_SPACING`] D above the floor, plus D/2 (its face), minus `origin_m`, in m; 0 when
+/// no particle of the body is near the floor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FrontTracker {
@@ -704,34 +706,81 @@ fn level(p: &Particles, x: f64, y: Option<f64>, d: f64) -> f64 {
 }
 
 /// The front tracker ([`FrontTracker`]): the face of the largest connected body near the floor, as a
-/// coordinate along `e`; `None` when no fluid is near the floor.
+/// coordinate along `e`; `None` when no fluid of that body is near the floor.
 fn front(p: &Particles, e: [f64; 3], d: f64) -> Option<f64> {
-    let band = FRONT_BAND_OVER_SPACING * d;
-    let mut s: Vec<f64> = (0..p.len())
-        .filter(|&i| p.kind[i].is_fluid() && p.pos[i][2] < band)
-        .map(|i| dot(p.pos[i], e))
+    let fluid: Vec<[f64; 3]> = (0..p.len())
+        .filter(|&i| p.kind[i].is_fluid())
+        .map(|i| p.pos[i])
         .collect();
-    if s.is_empty() {
-        return None;
+    let body = connected_bodies(&fluid, CONNECTED_GAP_OVER_SPACING * d);
+    let mut size = vec![0usize; fluid.len()];
+    for &b in &body {
+        size[b] += 1;
     }
-    s.sort_by(f64::total_cmp);
-    let gap = CONNECTED_GAP_OVER_SPACING * d;
-    // (count, far end) of the best group so far and of the current one.
-    let mut best = (0usize, s[0]);
-    let mut cur = (1usize, s[0]);
-    for k in 1..s.len() {
-        if s[k] - s[k - 1] > gap {
-            if cur.0 >= best.0 {
-                best = cur;
-            }
-            cur = (0, s[k]);
+    // The largest body; on a tie the one reaching farther along e.
+    let reach = |b: usize| {
+        (0..fluid.len())
+            .filter(|&k| body[k] == b)
+            .map(|k| dot(fluid[k], e))
+            .fold(f64::MIN, f64::max)
+    };
+    let most = *size.iter().max()?;
+    let main = (0..fluid.len())
+        .filter(|&b| size[b] == most)
+        .max_by(|&a, &b| reach(a).total_cmp(&reach(b)))?;
+    let band = FRONT_BAND_OVER_SPACING * d;
+    (0..fluid.len())
+        .filter(|&k| body[k] == main && fluid[k][2] < band)
+        .map(|k| dot(fluid[k], e))
+        .max_by(f64::total_cmp)
+        .map(|s| s + 0.5 * d)
+}
+
+/// Labels the connected bodies of `pos`: two points closer than `gap` belong to the same body. Returns,
+/// per point, the index of its body's representative point. A cell grid of size `gap` keeps it O(n).
+fn connected_bodies(pos: &[[f64; 3]], gap: f64) -> Vec<usize> {
+    fn root(parent: &mut [usize], mut a: usize) -> usize {
+        while parent[a] != a {
+            parent[a] = parent[parent[a]];
+            a = parent[a];
         }
-        cur = (cur.0 + 1, s[k]);
+        a
     }
-    if cur.0 >= best.0 {
-        best = cur;
+    let cell = |x: &[f64; 3]| x.map(|c| (c / gap).floor() as i64);
+    let mut grid: std::collections::HashMap<[i64; 3], Vec<usize>> = Default::default();
+    for (k, x) in pos.iter().enumerate() {
+        grid.entry(cell(x)).or_default().push(k);
     }
-    Some(best.1 + 0.5 * d)
+    let mut parent: Vec<usize> = (0..pos.len()).collect();
+    // A 2D model has one layer in y: its neighbour cells are the 9 of the x-z plane.
+    let dys = if pos.iter().all(|x| x[1] == pos[0][1]) {
+        0..=0
+    } else {
+        -1..=1
+    };
+    for (k, x) in pos.iter().enumerate() {
+        let c = cell(x);
+        for dx in -1..=1 {
+            for dy in dys.clone() {
+                for dz in -1..=1 {
+                    let Some(others) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
+                        continue;
+                    };
+                    for &j in others {
+                        if j < k && dist2(pos[j], *x) <= gap * gap {
+                            let (a, b) = (root(&mut parent, j), root(&mut parent, k));
+                            parent[a.max(b)] = a.min(b);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (0..pos.len()).map(|k| root(&mut parent, k)).collect()
+}
+
+fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (0..3).map(|i| (a[i] - b[i]).powi(2)).sum()
 }
 
 #[cfg(test)]
@@ -966,6 +1015,20 @@ mod tests {
             assert!(
                 (v - edge).abs() < 1e-12,
                 "{dim:?}: with droplets {v} vs {edge}"
+            );
+            // A tongue running ahead, lifted above the band (z = 4 D) but connected to the body and
+            // touching down again at 6 D ahead, carries the front to its tip.
+            let mut q = p.clone();
+            let y = q.pos[0][1];
+            for k in 0..7 {
+                q.push([edge + (k as f64 - 0.5) * d, y, 4.0 * d], Kind::Fluid);
+            }
+            q.push([edge + 6.0 * d, y, 2.5 * d], Kind::Fluid);
+            let v = measure(&tracker(None), &q, &g);
+            assert!(
+                (v - (edge + 6.5 * d)).abs() < 1e-12,
+                "{dim:?}: tongue {v} vs {}",
+                edge + 6.5 * d
             );
             // Towards -x the front is the left face, at x = 0, i.e. 0 along -x.
             let back = Probe::Front(FrontTracker {
