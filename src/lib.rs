@@ -3,6 +3,7 @@
 pub mod analysis;
 pub mod appendable;
 pub mod archive;
+pub mod bench;
 pub mod case;
 pub mod method;
 pub mod neighbours;

@@ -33,6 +33,8 @@ enum Command {
     Report(commands::report::ReportArgs),
     /// All stages in order (relax, simulate, analyze, plot, report), reusing those whose inputs are unchanged.
     Pipeline(commands::pipeline::PipelineArgs),
+    /// Benchmark sweep: wall time, particle-steps/s, CG iterations and error over resolutions and time policies.
+    Bench(commands::bench::BenchArgs),
     /// GUM (JCGM 100:2008) uncertainty budget from a TOML budget file.
     Gum(commands::gum::GumArgs),
     /// Student-t confidence interval (eq. 10 of Hibi et al.) of per-trial values.
@@ -60,6 +62,7 @@ fn main() {
         Command::Plot(a) => commands::plot::run(a),
         Command::Report(a) => commands::report::run(a),
         Command::Pipeline(a) => commands::pipeline::run(a),
+        Command::Bench(a) => commands::bench::run(a),
         Command::Gum(a) => commands::gum::run(a),
         Command::Ci(a) => commands::ci::run(a),
         Command::Inspect(a) => commands::inspect::run(a),

@@ -6,5 +6,6 @@ mod integration {
     mod plot;
     mod relax;
     mod simulate;
+    mod stress;
     mod support;
 }

@@ -1,5 +1,6 @@
 //! One file per subcommand: argument structs and the glue from arguments to the library.
 pub mod analyze;
+pub mod bench;
 pub mod ci;
 pub mod gum;
 pub mod inspect;

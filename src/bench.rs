@@ -1,0 +1,1 @@
+//! `fvp bench`: run time against error over resolutions and time policies (placeholder).
