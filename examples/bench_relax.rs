@@ -48,6 +48,13 @@ fn main() -> anyhow::Result<()> {
     );
     println!("{steps} steps in {wall:.2} s: {:.3e} particle-steps/s (fluid + active walls), {:.3e} fluid particle-steps/s, {:.1} ms/step",
         (sim.unknown_steps - u0) as f64 / wall, (sim.fluid_steps - f0) as f64 / wall, 1e3 * wall / steps as f64);
+    let a = sim.pressure_matrix();
+    let nnz: usize = (0..a.n()).map(|i| a.end[i] - a.start[i]).sum();
+    println!(
+        "pressure matrix: {} rows, {:.1} off-diagonal entries per row",
+        a.n(),
+        nnz as f64 / a.n().max(1) as f64
+    );
     println!(
         "CG iterations per step: mean {:.1}, max {}",
         iters.iter().sum::<usize>() as f64 / iters.len() as f64,

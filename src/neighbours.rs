@@ -19,6 +19,10 @@ pub struct NeighbourLists {
 /// The grid and its lists.
 #[derive(Debug)]
 pub struct NeighbourSearch {
+    /// Give every particle a row, including walls far from any fluid (which then cost pair geometry and
+    /// pass through the step doing nothing). Off: only fluid and walls within reach of fluid have rows.
+    /// A benchmark switch ([`crate::sim::Skips`]); the results are the same either way.
+    pub all_rows: bool,
     /// r_e, m.
     pub re: f64,
     /// Extra reach of the lists, m.
@@ -55,6 +59,7 @@ impl NeighbourSearch {
         let cell = re + skin;
         let dims = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / cell).ceil() as usize).max(1));
         NeighbourSearch {
+            all_rows: false,
             re,
             skin,
             lo,
@@ -175,7 +180,7 @@ impl NeighbourSearch {
             near.into_inner().expect("no panics while held")
         };
         let rows: Vec<u32> = (0..p.len())
-            .filter(|&i| p.kind[i].is_fluid() || near[i])
+            .filter(|&i| self.all_rows || p.kind[i].is_fluid() || near[i])
             .map(|i| i as u32)
             .collect();
         let counts: Vec<usize> = rows

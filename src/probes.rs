@@ -706,38 +706,40 @@ fn level(p: &Particles, x: f64, y: Option<f64>, d: f64) -> f64 {
 }
 
 /// The front tracker ([`FrontTracker`]): the face of the largest connected body near the floor, as a
-/// coordinate along `e`; `None` when no fluid of that body is near the floor.
+/// coordinate along `e`; `None` when no fluid of that body is near the floor. Connectivity is followed
+/// in the slab z < band + 2 gap (band [`FRONT_BAND_OVER_SPACING`] D, gap [`CONNECTED_GAP_OVER_SPACING`]
+/// D): enough for a tongue lifting off the floor between particles, and it keeps the cost to the lower
+/// layers of the water.
 fn front(p: &Particles, e: [f64; 3], d: f64) -> Option<f64> {
-    let fluid: Vec<[f64; 3]> = (0..p.len())
-        .filter(|&i| p.kind[i].is_fluid())
+    let band = FRONT_BAND_OVER_SPACING * d;
+    let gap = CONNECTED_GAP_OVER_SPACING * d;
+    let slab: Vec<[f64; 3]> = (0..p.len())
+        .filter(|&i| p.kind[i].is_fluid() && p.pos[i][2] < band + 2.0 * gap)
         .map(|i| p.pos[i])
         .collect();
-    let body = connected_bodies(&fluid, CONNECTED_GAP_OVER_SPACING * d);
-    let mut size = vec![0usize; fluid.len()];
+    let body = connected_bodies(&slab, gap);
+    let mut size = vec![0usize; slab.len()];
     for &b in &body {
         size[b] += 1;
     }
     // The largest body; on a tie the one reaching farther along e.
-    let reach = |b: usize| {
-        (0..fluid.len())
-            .filter(|&k| body[k] == b)
-            .map(|k| dot(fluid[k], e))
-            .fold(f64::MIN, f64::max)
-    };
-    let most = *size.iter().max()?;
-    let main = (0..fluid.len())
-        .filter(|&b| size[b] == most)
-        .max_by(|&a, &b| reach(a).total_cmp(&reach(b)))?;
-    let band = FRONT_BAND_OVER_SPACING * d;
-    (0..fluid.len())
-        .filter(|&k| body[k] == main && fluid[k][2] < band)
-        .map(|k| dot(fluid[k], e))
+    let mut reach = vec![f64::MIN; slab.len()];
+    for (k, &b) in body.iter().enumerate() {
+        reach[b] = reach[b].max(dot(slab[k], e));
+    }
+    let main = (0..slab.len())
+        .filter(|&b| size[b] > 0)
+        .max_by(|&a, &b| size[a].cmp(&size[b]).then(reach[a].total_cmp(&reach[b])))?;
+    (0..slab.len())
+        .filter(|&k| body[k] == main && slab[k][2] < band)
+        .map(|k| dot(slab[k], e))
         .max_by(f64::total_cmp)
         .map(|s| s + 0.5 * d)
 }
 
 /// Labels the connected bodies of `pos`: two points closer than `gap` belong to the same body. Returns,
-/// per point, the index of its body's representative point. A cell grid of size `gap` keeps it O(n).
+/// per point, the index of its body's representative point. The points are counted into a dense grid of
+/// cells of size `gap` over their bounding box, so the cost is O(n).
 fn connected_bodies(pos: &[[f64; 3]], gap: f64) -> Vec<usize> {
     fn root(parent: &mut [usize], mut a: usize) -> usize {
         while parent[a] != a {
@@ -746,27 +748,44 @@ fn connected_bodies(pos: &[[f64; 3]], gap: f64) -> Vec<usize> {
         }
         a
     }
-    let cell = |x: &[f64; 3]| x.map(|c| (c / gap).floor() as i64);
-    let mut grid: std::collections::HashMap<[i64; 3], Vec<usize>> = Default::default();
+    if pos.is_empty() {
+        return Vec::new();
+    }
+    let mut lo = pos[0];
+    let mut hi = pos[0];
+    for x in pos {
+        for k in 0..3 {
+            lo[k] = lo[k].min(x[k]);
+            hi[k] = hi[k].max(x[k]);
+        }
+    }
+    let dims = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / gap) as usize + 1);
+    let cell = |x: &[f64; 3]| [0, 1, 2].map(|k| (((x[k] - lo[k]) / gap) as usize).min(dims[k] - 1));
+    let linear = |c: [usize; 3]| (c[2] * dims[1] + c[1]) * dims[0] + c[0];
+    // Counting sort of the points by cell.
+    let mut start = vec![0usize; dims[0] * dims[1] * dims[2] + 1];
+    for x in pos {
+        start[linear(cell(x)) + 1] += 1;
+    }
+    for c in 1..start.len() {
+        start[c] += start[c - 1];
+    }
+    let mut fill = start.clone();
+    let mut order = vec![0usize; pos.len()];
     for (k, x) in pos.iter().enumerate() {
-        grid.entry(cell(x)).or_default().push(k);
+        let c = linear(cell(x));
+        order[fill[c]] = k;
+        fill[c] += 1;
     }
     let mut parent: Vec<usize> = (0..pos.len()).collect();
-    // A 2D model has one layer in y: its neighbour cells are the 9 of the x-z plane.
-    let dys = if pos.iter().all(|x| x[1] == pos[0][1]) {
-        0..=0
-    } else {
-        -1..=1
-    };
     for (k, x) in pos.iter().enumerate() {
         let c = cell(x);
-        for dx in -1..=1 {
-            for dy in dys.clone() {
-                for dz in -1..=1 {
-                    let Some(others) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
-                        continue;
-                    };
-                    for &j in others {
+        let range = |v: usize, n: usize| v.saturating_sub(1)..=(v + 1).min(n - 1);
+        for cz in range(c[2], dims[2]) {
+            for cy in range(c[1], dims[1]) {
+                for cx in range(c[0], dims[0]) {
+                    let l = linear([cx, cy, cz]);
+                    for &j in &order[start[l]..start[l + 1]] {
                         if j < k && dist2(pos[j], *x) <= gap * gap {
                             let (a, b) = (root(&mut parent, j), root(&mut parent, k));
                             parent[a.max(b)] = a.min(b);

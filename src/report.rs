@@ -111,10 +111,37 @@ fn sig(x: Option<f64>, digits: usize) -> String {
     }
 }
 
+fn sci(x: Option<f64>) -> String {
+    match x {
+        Some(v) if v.is_finite() => format!("{v:.3e}"),
+        _ => "-".into(),
+    }
+}
+
 fn pct(x: Option<f64>) -> String {
     match x {
         Some(v) if v.is_finite() => format!("{:+.1} %", 100.0 * v),
         _ => "-".into(),
+    }
+}
+
+/// The method options in words: "paper mode", or the keys that differ from it.
+fn method_options(m: &crate::case::MethodOptions) -> String {
+    let (ours, paper) = (
+        serde_json::to_value(m).unwrap_or_default(),
+        serde_json::to_value(crate::case::MethodOptions::default()).unwrap_or_default(),
+    );
+    let changed: Vec<String> = ours
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter(|(k, v)| paper.get(k.as_str()) != Some(v))
+        .map(|(k, v)| format!("`{k} = {v}`"))
+        .collect();
+    if changed.is_empty() {
+        "paper mode".into()
+    } else {
+        format!("paper mode except {}", changed.join(", "))
     }
 }
 
@@ -280,7 +307,7 @@ pub fn write_report(dir: &Path, opts: &ReportOptions) -> Result<ReportSummary, R
             "- **Dam break:** {} s simulated in {} s of wall time ({} particle-steps/s, {} CG iterations per step).",
             sig(num(s, "/sim_time_s"), 4),
             sig(num(s, "/wall_time_s"), 4),
-            sig(num(s, "/particle_steps_per_s"), 3),
+            sci(num(s, "/particle_steps_per_s")),
             sig(num(s, "/solver/mean_iterations"), 3)
         );
     }
@@ -295,9 +322,10 @@ pub fn write_report(dir: &Path, opts: &ReportOptions) -> Result<ReportSummary, R
 
     // Case.
     md.push_str("## Case\n\n");
-    let gate = match &case.gate {
-        Some(g) => format!("at x = {} m, {:?}", g.x_m, g.lift_law),
-        None => "none".into(),
+    let gate = match (&case.gate, sim.as_ref().and_then(|v| v.pointer("/gate"))) {
+        (Some(g), Some(Value::String(how))) => format!("at x = {} m; {how}", g.x_m),
+        (Some(g), _) => format!("at x = {} m", g.x_m),
+        (None, _) => "none".into(),
     };
     let mut rows = vec![
         vec!["dimension".into(), format!("{dim}D")],
@@ -309,7 +337,13 @@ pub fn write_report(dir: &Path, opts: &ReportOptions) -> Result<ReportSummary, R
         vec!["gate".into(), gate],
         vec![
             "time step".into(),
-            format!("{:?}, dt = {} s", case.time.policy, case.time.dt_s),
+            match case.time.policy {
+                crate::case::TimePolicy::Fixed => format!("fixed, dt = {} s", case.time.dt_s),
+                crate::case::TimePolicy::Courant => format!(
+                    "Courant number {}, dt in [{}, {}] s",
+                    case.time.courant, case.time.dt_min_s, case.time.dt_max_s
+                ),
+            },
         ],
         vec![
             "end time (relax, dam break)".into(),
@@ -318,7 +352,7 @@ pub fn write_report(dir: &Path, opts: &ReportOptions) -> Result<ReportSummary, R
                 case.relax.end_time_s, case.simulate.end_time_s
             ),
         ],
-        vec!["method options".into(), format!("{:?}", case.method)],
+        vec!["method".into(), method_options(&case.method)],
     ];
     if let Some(a) = &analysis {
         if let Some(e) = &a.experiment {
@@ -380,7 +414,10 @@ pub fn write_report(dir: &Path, opts: &ReportOptions) -> Result<ReportSummary, R
                 f("steps", "/steps", 6),
                 f("simulated time (s)", "/sim_time_s", 4),
                 f("wall time (s)", "/wall_time_s", 4),
-                f("particle-steps per second", "/particle_steps_per_s", 3),
+                vec![
+                    "particle-steps per second".into(),
+                    sci(num(r, "/particle_steps_per_s")),
+                ],
                 f(
                     "expected bottom pressure rho g h (Pa)",
                     "/hydrostatic/expected_bottom_pa",

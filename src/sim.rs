@@ -64,6 +64,29 @@ pub struct Params {
     pub time: TimeSpec,
     /// Verlet skin of the neighbour lists, m.
     pub skin: f64,
+    /// What the step leaves out because the scene does not need it (all on by default).
+    pub skips: Skips,
+}
+
+/// Work the time loop skips because a scene does not need it. Every skip is exact: turning one off
+/// changes the run time, not the result. They exist as switches so that benchmarks can measure what each
+/// one saves (`examples/skip_savings.rs`); cases cannot turn them off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Skips {
+    /// Wall particles farther than r_e + skin from every fluid particle get no neighbour list, no pair
+    /// geometry and no unknown (DESIGN.md: walls that never see fluid cost nothing per step).
+    pub far_walls: bool,
+    /// With nu = 0 the viscous term is not evaluated (it would add zero).
+    pub inviscid_viscosity: bool,
+}
+
+impl Default for Skips {
+    fn default() -> Self {
+        Skips {
+            far_walls: true,
+            inviscid_viscosity: true,
+        }
+    }
 }
 
 impl Params {
@@ -83,6 +106,7 @@ impl Params {
             solver: case.solver.clone(),
             time: case.time.clone(),
             skin: 0.3 * d,
+            skips: Skips::default(),
         }
     }
 }
@@ -160,7 +184,8 @@ const NONE: u32 = u32::MAX;
 impl Simulation {
     pub fn new(params: Params, scene: Scene) -> Simulation {
         let (lo, hi) = scene.domain(params.geometry.re);
-        let search = NeighbourSearch::new(lo, hi, params.geometry.re, params.skin);
+        let mut search = NeighbourSearch::new(lo, hi, params.geometry.re, params.skin);
+        search.all_rows = !params.skips.far_walls;
         let speed_limit = params
             .solver
             .max_speed_mps
@@ -329,7 +354,7 @@ impl Simulation {
             }
         }
         let mut viscosity_iterations = 0;
-        let scheme = if self.params.nu == 0.0 {
+        let scheme = if self.params.nu == 0.0 && self.params.skips.inviscid_viscosity {
             ViscosityScheme::Off
         } else {
             self.params.method.viscosity

@@ -1,0 +1,243 @@
+//! What skipping the work a scene does not need saves, measured: each skip against the same run without
+//! it, with the check that the result is unchanged.
+//!
+//!     cargo run --release --example skip_savings -- [STEPS] [RUN.h5 SNAPSHOT]
+//!
+//! 1. Wall particles far from fluid out of the step (`Skips::far_walls`), on the X2 dam break at t = 0
+//!    and, given a run archive and a snapshot number, on a later state of that run.
+//! 2. Viscosity skipped when nu = 0 (`Skips::inviscid_viscosity`).
+//! 3. Walls written once in the archive (`/static`) instead of in every snapshot.
+//! 4. Only the requested outputs: the cost per step of each probe kind.
+//! 5. A 2D case for a flow uniform across the tank's depth: the Lobovsky case in 2D and 3D at one spacing.
+//! 6. Relaxation that stops when settled: the X2 still water with its stop rule against running on to its
+//!    end time.
+//!
+//! Timings are wall-clock on the machine it runs on (release build); steps are preceded by warm-up steps.
+
+use fvp::archive::{ArchiveWriter, Provenance};
+use fvp::case::Case;
+use fvp::probes::ProbeSet;
+use fvp::scene::{Kind, Scene};
+use fvp::sim::{Params, Simulation, Skips};
+use std::path::Path;
+use std::time::Instant;
+
+const WARMUP: usize = 5;
+
+fn load(path: &str) -> anyhow::Result<(Case, String)> {
+    Ok(Case::load(Path::new(path))?)
+}
+
+/// Milliseconds per step over `steps` steps after a warm-up, and the final pressures by particle id.
+fn time_steps(
+    case: &Case,
+    skips: Skips,
+    scene: Scene,
+    steps: usize,
+) -> anyhow::Result<(f64, Vec<(u32, f64)>, usize)> {
+    let mut params = Params::from_case(case);
+    params.skips = skips;
+    let mut sim = Simulation::new(params, scene);
+    for _ in 0..WARMUP {
+        sim.step()?;
+    }
+    let start = Instant::now();
+    let mut rows = 0;
+    for _ in 0..steps {
+        let r = sim.step()?;
+        rows = r.unknowns;
+    }
+    let ms = 1e3 * start.elapsed().as_secs_f64() / steps as f64;
+    let p = &sim.scene.particles;
+    let mut by_id: Vec<(u32, f64)> = (0..p.len()).map(|i| (p.id[i], p.pressure[i])).collect();
+    by_id.sort_by_key(|v| v.0);
+    Ok((ms, by_id, rows))
+}
+
+fn max_difference(a: &[(u32, f64)], b: &[(u32, f64)]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x.1 - y.1).abs())
+        .fold(0.0, f64::max)
+}
+
+fn compare(what: &str, case: &Case, scene: &Scene, off: Skips, steps: usize) -> anyhow::Result<()> {
+    let (on_ms, on_p, rows) = time_steps(case, Skips::default(), scene.clone(), steps)?;
+    let (off_ms, off_p, _) = time_steps(case, off, scene.clone(), steps)?;
+    println!(
+        "| {what} | {:.2} | {:.2} | {:.1} % | {:.1e} | {} particles, {rows} unknowns |",
+        off_ms,
+        on_ms,
+        100.0 * (1.0 - on_ms / off_ms),
+        max_difference(&on_p, &off_p),
+        scene.particles.len()
+    );
+    Ok(())
+}
+
+fn main() -> anyhow::Result<()> {
+    fvp::archive::init_hdf5();
+    let args: Vec<String> = std::env::args().collect();
+    let steps: usize = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(30);
+    println!(
+        "{steps} steps after {WARMUP} warm-up steps, {} threads\n",
+        rayon::current_num_threads()
+    );
+    println!(
+        "| skip | ms/step without | ms/step with | saved | max pressure difference (Pa) | scene |"
+    );
+    println!("|---|---|---|---|---|---|");
+
+    // 1. Far walls.
+    let (x2, _) = load("cases/dam_break_x2.toml")?;
+    let scene = Scene::build(&x2);
+    let no_far = Skips {
+        far_walls: false,
+        ..Skips::default()
+    };
+    compare(
+        "far walls, X2 dam break at t = 0",
+        &x2,
+        &scene,
+        no_far,
+        steps,
+    )?;
+    if let (Some(h5), Some(k)) = (args.get(2), args.get(3)) {
+        let mut later = Scene::build(&x2);
+        later.particles = fvp::archive::read_particles(Path::new(h5), k.parse()?)?;
+        later.particles.remove_kind(Kind::Gate);
+        compare(
+            &format!("far walls, snapshot {k} of {h5}"),
+            &x2,
+            &later,
+            no_far,
+            steps,
+        )?;
+    }
+
+    // 2. Viscosity with nu = 0.
+    let mut inviscid = x2.clone();
+    inviscid.fluid.kinematic_viscosity_m2ps = 0.0;
+    let no_visc = Skips {
+        inviscid_viscosity: false,
+        ..Skips::default()
+    };
+    compare(
+        "viscosity when nu = 0, X2 at t = 0",
+        &inviscid,
+        &Scene::build(&inviscid),
+        no_visc,
+        steps,
+    )?;
+    println!();
+
+    // 3. Walls once in /static against walls in every snapshot.
+    let dir = tempfile_dir()?;
+    let p = &scene.particles;
+    let snapshots = 20;
+    let mut figures = Vec::new();
+    for (label, every) in [
+        ("walls once in /static", false),
+        ("walls in every snapshot", true),
+    ] {
+        let path = dir.join(format!("{every}.h5"));
+        let start = Instant::now();
+        {
+            let mut w = ArchiveWriter::create(&path, "fvp-run", 3, "", &Provenance::here(None))?;
+            if !every {
+                w.write_static(p, true)?;
+            }
+            for s in 0..snapshots {
+                w.write_step(s as f64 * 0.01, s as u64, 1e-4, p, |k| {
+                    every || k.is_fluid()
+                })?;
+            }
+        }
+        let secs = start.elapsed().as_secs_f64();
+        let bytes = std::fs::metadata(&path)?.len();
+        figures.push((label, secs, bytes));
+    }
+    println!(
+        "| archive of {snapshots} X2 snapshots ({} fluid, {} wall particles) | write time (s) | file size (MB) |",
+        p.fluid_count(),
+        p.len() - p.fluid_count()
+    );
+    println!("|---|---|---|");
+    for (label, secs, bytes) in &figures {
+        println!("| {label} | {secs:.3} | {:.2} |", *bytes as f64 / 1e6);
+    }
+    println!();
+
+    // 4. Probe cost per step, by kind.
+    let (lob2, _) = load("cases/lobovsky_h300_2d.toml")?;
+    let lob_scene = Scene::build(&lob2);
+    let geometry = Params::from_case(&lob2).geometry;
+    println!("| probes of lobovsky_h300_2d (t = 0 layout) | count | microseconds per step |");
+    println!("|---|---|---|");
+    for kind in ["pressure", "level", "front"] {
+        let chosen: Vec<_> = lob2
+            .probes_snapped(lob_scene.snapped)
+            .into_iter()
+            .filter(|p| p.kind_name() == kind)
+            .collect();
+        let count = chosen.len();
+        let mut set = ProbeSet::new(chosen, &lob_scene.particles, &geometry);
+        let reps = 200;
+        let start = Instant::now();
+        for _ in 0..reps {
+            std::hint::black_box(set.measure(&lob_scene.particles));
+        }
+        println!(
+            "| {kind} | {count} | {:.1} |",
+            1e6 * start.elapsed().as_secs_f64() / reps as f64
+        );
+    }
+    println!();
+
+    // 5. 2D against 3D at the same spacing.
+    let (lob3, _) = load("cases/lobovsky_h300_3d.toml")?;
+    let mut lob3 = lob3;
+    lob3.particles.spacing_m = 0.02;
+    let mut lob2c = lob2.clone();
+    lob2c.particles.spacing_m = 0.02;
+    println!("| Lobovsky H = 300 mm at D = 20 mm, t = 0 | particles | unknowns | ms/step |");
+    println!("|---|---|---|---|");
+    for (label, case) in [("2D (x-z plane)", &lob2c), ("3D (150 mm deep)", &lob3)] {
+        let scene = Scene::build(case);
+        let n = scene.particles.len();
+        let (ms, _, rows) = time_steps(case, Skips::default(), scene, steps)?;
+        println!("| {label} | {n} | {rows} | {ms:.2} |");
+    }
+    println!();
+
+    // 6. Relaxation with its stop rule against running to its end time.
+    let (sw, _) = load("cases/still_water_x2.toml")?;
+    let mut forced = sw.clone();
+    forced.relax.min_time_s = forced.relax.end_time_s;
+    println!(
+        "| X2 still-water relaxation | simulated time (s) | wall time (s) | settled | stopped by |"
+    );
+    println!("|---|---|---|---|---|");
+    for (label, case) in [("stop rule", &sw), ("run to end_time_s", &forced)] {
+        let start = Instant::now();
+        let out = fvp::relax::relax(case, |_, _| {});
+        println!(
+            "| {label} | {:.3} | {:.1} | {} | {} |",
+            out.sim.time,
+            start.elapsed().as_secs_f64(),
+            out.settled,
+            out.error
+                .as_ref()
+                .map(|e| e.to_string())
+                .unwrap_or_else(|| out.stop_reason.clone())
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(())
+}
+
+fn tempfile_dir() -> anyhow::Result<std::path::PathBuf> {
+    let d = std::env::temp_dir().join(format!("fvp_skip_savings_{}", std::process::id()));
+    std::fs::create_dir_all(&d)?;
+    Ok(d)
+}
