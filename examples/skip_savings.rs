@@ -28,13 +28,16 @@ fn load(path: &str) -> anyhow::Result<(Case, String)> {
     Ok(Case::load(Path::new(path))?)
 }
 
-/// Milliseconds per step over `steps` steps after a warm-up, and the final pressures by particle id.
+/// Final pressure of each particle, by id.
+type PressureById = Vec<(u32, f64)>;
+
+/// Milliseconds per step over `steps` steps after a warm-up, the final pressures and the unknowns.
 fn time_steps(
     case: &Case,
     skips: Skips,
     scene: Scene,
     steps: usize,
-) -> anyhow::Result<(f64, Vec<(u32, f64)>, usize)> {
+) -> anyhow::Result<(f64, PressureById, usize)> {
     let mut params = Params::from_case(case);
     params.skips = skips;
     let mut sim = Simulation::new(params, scene);

@@ -21,7 +21,7 @@ mod history;
 mod pressure;
 mod snapshots;
 mod still_water;
-mod style;
+pub(crate) mod style;
 
 use crate::analysis::compare::{Analysis, Band, Manifest};
 use crate::analysis::Series;

@@ -20,8 +20,8 @@ pub(crate) const TICK_SIZE: f64 = 17.0;
 pub(crate) const LEGEND_SIZE: f64 = 16.0;
 
 /// Pixels around a panel, and the strips of tick labels and axis descriptions.
-const MARGIN: u32 = 12;
-const MARGIN_RIGHT: u32 = 30;
+pub(crate) const MARGIN: u32 = 12;
+pub(crate) const MARGIN_RIGHT: u32 = 30;
 pub(crate) const X_LABEL_AREA: u32 = 58;
 pub(crate) const Y_LABEL_AREA: u32 = 100;
 

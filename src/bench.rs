@@ -1,1 +1,0 @@
-//! `fvp bench`: run time against error over resolutions and time policies (placeholder).

@@ -1,0 +1,432 @@
+//! pareto.png: error against wall time (both logarithmic), one panel per error measure, every point
+//! marked by its time policy (colour), its dimension (disc 3D, square 2D) and labelled with D in mm;
+//! the Pareto front of each dimension joined by a line; points stopped early drawn as crosses in a
+//! band above the data at the wall time they ran.
+
+use super::pareto::{fronts, ErrorMeasure, MEASURES};
+use super::run::Row;
+use crate::plot::style::{
+    init_fonts, legend_corner, tick_text, titled, with_png, Area, DrawResult, AXIS_LABEL_SIZE,
+    BAND, EXPERIMENT, FONT, GATE, LEGEND_SIZE, MARGIN, MARGIN_RIGHT, PANEL_TITLE_SIZE, REFERENCE,
+    SIM_FILTERED, TICK_SIZE, TITLE_SIZE, X_LABEL_AREA, Y_LABEL_AREA,
+};
+use crate::plot::PlotError;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use std::path::Path;
+
+const LABEL_SIZE: f64 = 14.0;
+const FRONT: RGBColor = RGBColor(70, 70, 70);
+const FAILED_BAND: RGBColor = RGBColor(246, 238, 238);
+
+/// Colours of the time policies, fixed steps first (dark), then Courant numbers in increasing order.
+fn policy_colours(rows: &[Row]) -> Vec<(String, RGBColor)> {
+    let mut fixed: Vec<f64> = rows.iter().filter_map(|r| r.dt_s).collect();
+    let mut courant: Vec<f64> = rows.iter().filter_map(|r| r.courant).collect();
+    for v in [&mut fixed, &mut courant] {
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+    }
+    let dark = [EXPERIMENT[0], GATE, RGBColor(90, 60, 30)];
+    let bright = [
+        SIM_FILTERED,
+        EXPERIMENT[2],
+        BAND,
+        EXPERIMENT[3],
+        REFERENCE,
+        RGBColor(0, 170, 190),
+        RGBColor(170, 140, 0),
+    ];
+    let mut out: Vec<(String, RGBColor)> = fixed
+        .iter()
+        .enumerate()
+        .map(|(k, dt)| {
+            let paper = if (*dt - 1e-4).abs() < 1e-12 {
+                " (paper)"
+            } else {
+                ""
+            };
+            (format!("dt = {dt:e} s{paper}"), dark[k % dark.len()])
+        })
+        .collect();
+    out.extend(
+        courant
+            .iter()
+            .enumerate()
+            .map(|(k, c)| (format!("C = {c}"), bright[k % bright.len()])),
+    );
+    out
+}
+
+fn colour_of(colours: &[(String, RGBColor)], r: &Row) -> RGBColor {
+    let label = r.policy_text();
+    colours
+        .iter()
+        .find(|(l, _)| l.starts_with(&label))
+        .map(|c| c.1)
+        .unwrap_or(BLACK)
+}
+
+/// The whole decades around `lo..hi` (both > 0), widened by a hair so that the axis keeps its end
+/// ticks under rounding.
+fn decades(lo: f64, hi: f64) -> (f64, f64) {
+    let a = 10f64.powi(lo.log10().floor() as i32);
+    let mut b = 10f64.powi(hi.log10().ceil() as i32);
+    if b <= a * 1.000001 {
+        b = 10.0 * a;
+    }
+    (a * (1.0 - 1e-6), b * (1.0 + 1e-6))
+}
+
+/// Tick text on a log axis spanning `span` decades: the decades, and 2 and 5 times them on short
+/// axes ("" elsewhere: the grid has a line at every multiple).
+fn log_tick(v: f64, span: f64) -> String {
+    if v.is_nan() || v <= 0.0 {
+        return String::new();
+    }
+    let m = v / 10f64.powi((v.log10() + 1e-9).floor() as i32);
+    let shown = (m - 1.0).abs() < 1e-6
+        || (span <= 2.5 && ((m - 2.0).abs() < 1e-6 || (m - 5.0).abs() < 1e-6));
+    if shown {
+        tick_text(v, v)
+    } else {
+        String::new()
+    }
+}
+
+/// Offsets (pixels, from each marker to the top left of its label) for the labels `texts` of markers
+/// at `markers` (pixels): the first of a few places beside the marker where the label covers no
+/// marker (nor its ring) and no label placed before; `None` where none is free, or where the same text
+/// sits at the same place already (coinciding points are labelled once).
+pub(crate) fn place_labels(markers: &[(i32, i32)], texts: &[String]) -> Vec<Option<(i32, i32)>> {
+    const H: i32 = 15;
+    const RING: i32 = 12;
+    let width = |t: &str| 9 * t.chars().count() as i32;
+    let mut boxes: Vec<(i32, i32, i32, i32)> = Vec::new();
+    let mut out = Vec::new();
+    for (k, (&(x, y), text)) in markers.iter().zip(texts).enumerate() {
+        let twin = (0..k).any(|j| {
+            texts[j] == *text && (markers[j].0 - x).abs() < 8 && (markers[j].1 - y).abs() < 8
+        });
+        if twin {
+            out.push(None);
+            continue;
+        }
+        let w = width(text);
+        let free = |b: (i32, i32, i32, i32)| {
+            let overlaps =
+                |c: &(i32, i32, i32, i32)| b.0 < c.2 && c.0 < b.2 && b.1 < c.3 && c.1 < b.3;
+            !boxes.iter().any(overlaps)
+                && !markers
+                    .iter()
+                    .any(|&(mx, my)| overlaps(&(mx - RING, my - RING, mx + RING, my + RING)))
+        };
+        let offsets = [
+            (RING, -RING - H + 4),
+            (RING, RING - 4),
+            (-RING - w, -RING - H + 4),
+            (-RING - w, RING - 4),
+            (RING + 2, -H / 2),
+            (-RING - w - 2, -H / 2),
+            (-w / 2, -RING - H - 2),
+            (-w / 2, RING + 2),
+        ];
+        let chosen = offsets
+            .into_iter()
+            .find(|&(dx, dy)| free((x + dx, y + dy, x + dx + w, y + dy + H)));
+        if let Some((dx, dy)) = chosen {
+            boxes.push((x + dx, y + dy, x + dx + w, y + dy + H));
+        }
+        out.push(chosen);
+    }
+    out
+}
+
+/// Draws pareto.png of `rows` at `path`.
+pub fn draw_pareto(path: &Path, title: &str, rows: &[Row]) -> Result<(), PlotError> {
+    init_fonts();
+    let measures: Vec<(usize, &ErrorMeasure)> = MEASURES
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| rows.iter().any(|r| r.benchmark == m.benchmark))
+        .collect();
+    let (layout, size) = match measures.len() {
+        0 | 1 => ((1, 1), (1200, 850)),
+        2 => ((1, 2), (1800, 850)),
+        _ => ((2, 2), (1800, 1400)),
+    };
+    let colours = policy_colours(rows);
+    let all_fronts = fronts(rows);
+    with_png(path, size, |root| {
+        let body = titled(root, title, TITLE_SIZE)?;
+        if measures.is_empty() {
+            let style = (FONT, AXIS_LABEL_SIZE).into_text_style(&body);
+            body.draw_text("no points to draw", &style, (40, 40))?;
+        }
+        for (area, (m, measure)) in body.split_evenly(layout).iter().zip(&measures) {
+            let fr: Vec<(u8, &Vec<usize>)> = all_fronts
+                .iter()
+                .filter(|f| f.0 == *m)
+                .map(|f| (f.1, &f.2))
+                .collect();
+            draw_measure(area, measure, rows, &fr, &colours)?;
+        }
+        Ok(())
+    })
+}
+
+/// A marker of a point: a disc (3D) or a square (2D) in pixel offsets around its position.
+fn marker<DB: DrawingBackend>(dim: u8, style: ShapeStyle) -> DynElement<'static, DB, (i32, i32)> {
+    if dim == 3 {
+        Circle::new((0, 0), 6, style).into_dyn()
+    } else {
+        Rectangle::new([(-5, -5), (5, 5)], style).into_dyn()
+    }
+}
+
+fn draw_measure(
+    area: &Area,
+    m: &ErrorMeasure,
+    rows: &[Row],
+    fronts: &[(u8, &Vec<usize>)],
+    colours: &[(String, RGBColor)],
+) -> DrawResult {
+    let area = titled(area, m.title, PANEL_TITLE_SIZE)?;
+    let ours: Vec<usize> = (0..rows.len())
+        .filter(|&i| rows[i].benchmark == m.benchmark && rows[i].wall_time_s > 0.0)
+        .collect();
+    let good: Vec<(usize, f64)> = ours
+        .iter()
+        .filter_map(|&i| m.of(&rows[i]).map(|v| (i, v)))
+        .collect();
+    let failed: Vec<usize> = ours
+        .iter()
+        .copied()
+        .filter(|i| !good.iter().any(|g| g.0 == *i))
+        .collect();
+    if ours.is_empty() {
+        let style = (FONT, AXIS_LABEL_SIZE).into_text_style(&area);
+        area.draw_text("no point ran", &style, (40, 40))?;
+        return Ok(());
+    }
+    let walls = ours.iter().map(|&i| rows[i].wall_time_s);
+    let (w0, w1) = walls.fold((f64::MAX, 0.0f64), |(a, b), w| (a.min(w), b.max(w)));
+    let (x0, x1) = decades(w0, w1);
+    let positive: Vec<f64> = good.iter().map(|g| g.1).filter(|v| *v > 0.0).collect();
+    let (e0, e1) = positive
+        .iter()
+        .fold((f64::MAX, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+    let (y0, y_data) = if positive.is_empty() {
+        (0.01, 1.0)
+    } else {
+        decades(e0, e1)
+    };
+    // The band of the points stopped early sits above the data.
+    let (y1, y_failed) = if failed.is_empty() {
+        (y_data, f64::NAN)
+    } else {
+        (5.0 * y_data, y_data * 5f64.sqrt())
+    };
+    let mut chart = ChartBuilder::on(&area)
+        .margin(MARGIN)
+        .margin_right(MARGIN_RIGHT)
+        .x_label_area_size(X_LABEL_AREA)
+        .y_label_area_size(Y_LABEL_AREA)
+        .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())?;
+    let y_span = (y_data / y0).log10();
+    let x_span = (x1 / x0).log10();
+    let y_fmt = |v: &f64| {
+        if *v > y_data * 1.0001 {
+            String::new()
+        } else {
+            log_tick(*v, y_span)
+        }
+    };
+    let x_fmt = |v: &f64| log_tick(*v, x_span);
+    chart
+        .configure_mesh()
+        // Many key points: a grid line at every multiple of a decade, labelled by `log_tick`.
+        .x_labels(60)
+        .y_labels(60)
+        .x_desc("wall time of the run (s)")
+        .y_desc(m.axis)
+        .axis_desc_style((FONT, AXIS_LABEL_SIZE))
+        .label_style((FONT, TICK_SIZE))
+        .max_light_lines(0)
+        .bold_line_style(RGBColor(225, 225, 225))
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .draw()?;
+    let mut drawn: Vec<Vec<(f64, f64)>> = Vec::new();
+    // Log axes: the legend placement counts points in the axes' own (logarithmic) units.
+    let lg = |(x, y): (f64, f64)| (x.log10(), y.log10());
+    if !failed.is_empty() {
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(x0, y_data), (x1, y1)],
+            FAILED_BAND.filled(),
+        )))?;
+        chart.draw_series(std::iter::once(
+            EmptyElement::at((x0, y1))
+                + Text::new(
+                    "stopped early (unstable or solver failed)",
+                    (8, 6),
+                    (FONT, LABEL_SIZE).into_font().color(&REFERENCE),
+                ),
+        ))?;
+        drawn.push(vec![lg((x0, y1)), lg((x0 * 4.0, y1))]);
+    }
+    for (dim, front) in fronts {
+        let pts: Vec<(f64, f64)> = front
+            .iter()
+            .filter_map(|&i| m.of(&rows[i]).map(|v| (rows[i].wall_time_s, v.max(y0))))
+            .collect();
+        let style = FRONT.stroke_width(2);
+        chart.draw_series(
+            pts.iter()
+                .map(|&q| EmptyElement::at(q) + Circle::new((0, 0), 11, style)),
+        )?;
+        if pts.is_empty() {
+            continue;
+        }
+        drawn.push(pts.iter().copied().map(lg).collect());
+        let solid = *dim == 3;
+        if pts.len() >= 2 {
+            if solid {
+                chart.draw_series(std::iter::once(PathElement::new(pts, style)))?;
+            } else {
+                chart.draw_series(std::iter::once(DashedPathElement::new(pts, 8, 5, style)))?;
+            }
+        }
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+            .label(format!("Pareto front, {dim}D (ringed, joined)"))
+            .legend(move |(x, y)| {
+                let line: DynElement<_, (i32, i32)> = if solid {
+                    PathElement::new(vec![(0, 0), (24, 0)], style).into_dyn()
+                } else {
+                    DashedPathElement::new(vec![(0, 0), (24, 0)], 6, 4, style).into_dyn()
+                };
+                EmptyElement::at((x, y)) + line + Circle::new((12, 0), 8, style)
+            });
+    }
+    let mut points = Vec::new();
+    for &(i, v) in &good {
+        points.push((i, v.max(y0), false));
+    }
+    for &i in &failed {
+        points.push((i, y_failed, true));
+    }
+    let mut pixels = Vec::new();
+    let mut texts = Vec::new();
+    for &(i, y, is_failed) in &points {
+        let r = &rows[i];
+        let c = colour_of(colours, r);
+        let at = (r.wall_time_s, y);
+        drawn.push(vec![lg(at)]);
+        pixels.push(chart.backend_coord(&at));
+        texts.push(super::sweep::spacing_mm(r.spacing_m));
+        if is_failed {
+            chart.draw_series(std::iter::once(
+                EmptyElement::at(at) + Cross::new((0, 0), 7, c.stroke_width(3)),
+            ))?;
+        } else {
+            chart.draw_series(std::iter::once(
+                EmptyElement::at(at) + marker(r.dimension, c.filled()),
+            ))?;
+        }
+    }
+    // Labels of D beside the markers, where they cover no marker and no other label.
+    for (k, off) in place_labels(&pixels, &texts).into_iter().enumerate() {
+        let Some(off) = off else { continue };
+        let (i, y, _) = points[k];
+        let c = colour_of(colours, &rows[i]);
+        chart.draw_series(std::iter::once(
+            EmptyElement::at((rows[i].wall_time_s, y))
+                + Text::new(
+                    texts[k].clone(),
+                    off,
+                    (FONT, LABEL_SIZE).into_font().color(&c),
+                ),
+        ))?;
+    }
+    // The legend: the time policies of this panel, the dimensions' markers, the failed marker.
+    let present = |label: &str| {
+        ours.iter()
+            .any(|&i| label.starts_with(&rows[i].policy_text()))
+    };
+    for (label, c) in colours.iter().filter(|(l, _)| present(l)) {
+        let c = *c;
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+            .label(label.as_str())
+            .legend(move |(x, y)| Circle::new((x + 12, y), 6, c.filled()));
+    }
+    for dim in [3u8, 2] {
+        if ours.iter().any(|&i| rows[i].dimension == dim) {
+            chart
+                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+                .label(format!(
+                    "{dim}D ({}), labelled D (mm)",
+                    if dim == 3 { "disc" } else { "square" }
+                ))
+                .legend(move |(x, y)| EmptyElement::at((x + 12, y)) + marker(dim, GATE.filled()));
+        }
+    }
+    if !failed.is_empty() {
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+            .label("stopped early: at its wall time")
+            .legend(|(x, y)| {
+                EmptyElement::at((x + 12, y)) + Cross::new((0, 0), 7, GATE.stroke_width(3))
+            });
+    }
+    let entries = colours.iter().filter(|(l, _)| present(l)).count() + 4;
+    let refs: Vec<&[(f64, f64)]> = drawn.iter().map(|v| v.as_slice()).collect();
+    let (lx, ly) = ((x0.log10(), x1.log10()), (y0.log10(), y1.log10()));
+    chart
+        .configure_series_labels()
+        .position(legend_corner(&refs, lx, ly, entries))
+        .margin(12)
+        .legend_area_size(34)
+        .border_style(RGBColor(150, 150, 150))
+        .background_style(WHITE.mix(0.88))
+        .label_font((FONT, LEGEND_SIZE))
+        .draw()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels_avoid_markers_and_each_other() {
+        let t = |s: &str| s.to_string();
+        // Two markers close together: both labelled, the boxes apart and off both markers.
+        let markers = [(100, 100), (110, 90), (400, 300), (401, 301)];
+        let texts = [t("20"), t("38.1"), t("10"), t("10")];
+        let offs = place_labels(&markers, &texts);
+        assert!(offs[0].is_some() && offs[1].is_some());
+        assert_eq!(offs[3], None, "a coinciding twin is labelled once");
+        let boxes: Vec<(i32, i32, i32, i32)> = (0..2)
+            .map(|k| {
+                let (dx, dy) = offs[k].unwrap();
+                let w = 9 * texts[k].len() as i32;
+                let (x, y) = markers[k];
+                (x + dx, y + dy, x + dx + w, y + dy + 15)
+            })
+            .collect();
+        let apart = |a: &(i32, i32, i32, i32), b: &(i32, i32, i32, i32)| {
+            a.2 <= b.0 || b.2 <= a.0 || a.3 <= b.1 || b.3 <= a.1
+        };
+        assert!(apart(&boxes[0], &boxes[1]));
+        for b in &boxes {
+            for &(x, y) in &markers[..2] {
+                assert!(
+                    apart(b, &(x - 12, y - 12, x + 12, y + 12)),
+                    "{b:?} covers ({x}, {y})"
+                );
+            }
+        }
+    }
+}
