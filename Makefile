@@ -4,7 +4,7 @@
 CARGO ?= cargo
 SUDO := $(shell [ "$$(id -u)" = 0 ] || command -v sudo >/dev/null 2>&1 && [ "$$(id -u)" != 0 ] && echo sudo)
 
-.PHONY: setup test demo pipeline reports lint bench
+.PHONY: setup test demo pipeline reports lint bench skip-savings
 
 DEFAULT_CASE := cases/lobovsky_h300_2d_coarse.toml
 
@@ -38,5 +38,10 @@ reports: setup
 	$(CARGO) run --release -- pipeline $(DEFAULT_CASE) --publish reports/lobovsky_h300_2d_coarse
 	$(CARGO) run --release -- pipeline cases/lobovsky_h300_2d.toml --publish reports/lobovsky_h300_2d
 
+# The run-time-against-error sweep (about half an hour): reports/bench/{bench.md,bench.csv,pareto.png}.
 bench: setup
-	$(CARGO) run --release --example bench_relax -- cases/still_water_x4.toml 300 50
+	$(CARGO) run --release -- bench cases/bench/sweep.toml -o reports/bench
+
+# What each skip of unneeded work saves (reports/performance/README.md).
+skip-savings: setup
+	$(CARGO) run --release --example skip_savings -- 30 runs/dam_break_x2/run.h5 60

@@ -457,6 +457,24 @@ impl Simulation {
                 }
             })
             .collect();
+        // Water with (almost) no free surface, e.g. a filled closed tank: the matrix is singular or nearly
+        // so, with the constant as its null vector (METHOD.md section 5). The source is made consistent
+        // (zero mean) and the level fixed after the solve (below). The test is over all fluid rows at once,
+        // so water in an open tank, which always has a free surface somewhere, is never touched; a closed
+        // tank that also holds a separate body of water with a free surface is not handled.
+        // Free-surface share of a fluid row: its row sum (the term (p_i / R) max(A - S_i, 0)) over its
+        // diagonal; 0.3 and more at a real free surface.
+        let surface = unknown_rows
+            .iter()
+            .enumerate()
+            .filter(|(_, &r)| kind[rows[r as usize] as usize].is_fluid())
+            .map(|(u, _)| (a.diag[u] + a.val[a.start[u]..a.end[u]].iter().sum::<f64>()) / a.diag[u])
+            .fold(0.0, f64::max);
+        let near_closed = nu_count > 0 && surface < 0.1;
+        if near_closed {
+            let mb = rhs.iter().sum::<f64>() / nu_count as f64;
+            rhs.iter_mut().for_each(|v| *v -= mb);
+        }
         let stats = solver::pcg(
             &a,
             &rhs,
@@ -464,6 +482,23 @@ impl Simulation {
             self.params.solver.tolerance,
             self.params.solver.max_iterations,
         );
+        if near_closed {
+            // Gauge, a convention (an incompressible filled tank has no pressure level of its own): on
+            // average over the fluid, p = rho g (H - z), i.e. p = 0 at the lid.
+            let (rg, top) = (self.params.rho * self.params.g, self.scene.snapped[2]);
+            let (mut sum, mut cnt) = (0.0, 0.0);
+            for (u, &r) in unknown_rows.iter().enumerate() {
+                let i = rows[r as usize] as usize;
+                if kind[i].is_fluid() {
+                    sum += x[u] - rg * (top - pos[i][2]);
+                    cnt += 1.0;
+                }
+            }
+            if cnt > 0.0 {
+                let shift = sum / cnt;
+                x.iter_mut().for_each(|v| *v -= shift);
+            }
+        }
         self.matrix = a;
         let t4 = Instant::now();
         if !stats.converged {
@@ -511,6 +546,22 @@ impl Simulation {
         });
         if self.params.method.collision {
             self.collide(&mut vel);
+        }
+        // The speed limit is checked before anything is written back, so that a failed step leaves the
+        // state of its start.
+        let vmax_new = vel
+            .iter()
+            .zip(kind.iter())
+            .filter(|(_, k)| k.is_fluid())
+            .map(|(v, _)| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
+            .fold(0.0, f64::max);
+        if vmax_new > self.speed_limit {
+            return Err(SimError::Unstable {
+                step: self.steps + 1,
+                time: self.time + dt,
+                speed: vmax_new,
+                limit: self.speed_limit,
+            });
         }
         if vel
             .iter()
@@ -604,14 +655,6 @@ impl Simulation {
                 || (0.0, 0.0, 0),
                 |a, b| (a.0 + b.0, a.1.max(b.1), a.2 + b.2),
             );
-        if vmax > self.speed_limit {
-            return Err(SimError::Unstable {
-                step: self.steps,
-                time: self.time,
-                speed: vmax,
-                limit: self.speed_limit,
-            });
-        }
         let t5 = Instant::now();
         self.times.neighbours += t1 - t0;
         self.times.pairs += t2 - t1;
