@@ -1,7 +1,7 @@
 //! What skipping the work a scene does not need saves, measured: each skip against the same run without
 //! it, with the check that the result is unchanged.
 //!
-//!     cargo run --release --example skip_savings -- [STEPS] [RUN.h5 SNAPSHOT]
+//!     cargo run --release --example skip_savings -- [STEPS] [RUN.h5 SNAPSHOT] [--no-relax]
 //!
 //! 1. Wall particles far from fluid out of the step (`Skips::far_walls`), on the X2 dam break at t = 0
 //!    and, given a run archive and a snapshot number, on a later state of that run.
@@ -80,7 +80,10 @@ fn compare(what: &str, case: &Case, scene: &Scene, off: Skips, steps: usize) -> 
 
 fn main() -> anyhow::Result<()> {
     fvp::archive::init_hdf5();
-    let args: Vec<String> = std::env::args().collect();
+    let all: Vec<String> = std::env::args().collect();
+    // `--no-relax` leaves out part 6, which runs the still water to its end time (minutes).
+    let with_relax = !all.iter().any(|a| a == "--no-relax");
+    let args: Vec<String> = all.into_iter().filter(|a| a != "--no-relax").collect();
     let steps: usize = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(30);
     println!(
         "{steps} steps after {WARMUP} warm-up steps, {} threads\n",
@@ -169,6 +172,7 @@ fn main() -> anyhow::Result<()> {
     for (label, secs, bytes) in &figures {
         println!("| {label} | {secs:.3} | {:.2} |", *bytes as f64 / 1e6);
     }
+    std::fs::remove_dir_all(&dir).ok();
     println!();
 
     // 4. Probe cost per step, by kind.
@@ -214,6 +218,9 @@ fn main() -> anyhow::Result<()> {
     println!();
 
     // 6. Relaxation with its stop rule against running to its end time.
+    if !with_relax {
+        return Ok(());
+    }
     let (sw, _) = load("cases/still_water_x2.toml")?;
     let mut forced = sw.clone();
     forced.relax.min_time_s = forced.relax.end_time_s;
@@ -235,7 +242,6 @@ fn main() -> anyhow::Result<()> {
                 .unwrap_or_else(|| out.stop_reason.clone())
         );
     }
-    std::fs::remove_dir_all(&dir).ok();
     Ok(())
 }
 

@@ -371,13 +371,8 @@ fn read_str_attr(loc: &hdf5::Location, name: &str) -> hdf5::Result<String> {
 
 /// Opens an archive and lists what it holds.
 pub fn inspect(path: &Path) -> Result<ArchiveContents, ArchiveError> {
-    init_hdf5();
-    let ps = path.display().to_string();
-    let e = |source| ArchiveError::Hdf5 {
-        path: ps.clone(),
-        source,
-    };
-    let f = hdf5::File::open(path).map_err(e)?;
+    let (f, ps) = open_for_reading(path)?;
+    let e = h5err(&ps);
     let format = read_str_attr(&f, "format").map_err(|_| ArchiveError::Format {
         path: ps.clone(),
         message: "no `format` attribute at the root: not an fvp archive".into(),
@@ -431,13 +426,8 @@ pub fn inspect(path: &Path) -> Result<ArchiveContents, ArchiveError> {
 
 /// Reads `/Step#k` and `/static` back into particles (static first, then the step's particles).
 pub fn read_particles(path: &Path, step: usize) -> Result<Particles, ArchiveError> {
-    init_hdf5();
-    let ps = path.display().to_string();
-    let e = |source| ArchiveError::Hdf5 {
-        path: ps.clone(),
-        source,
-    };
-    let f = hdf5::File::open(path).map_err(e)?;
+    let (f, ps) = open_for_reading(path)?;
+    let e = h5err(&ps);
     let mut p = Particles::default();
     for (gname, dynamic) in [
         ("static".to_string(), false),
@@ -488,6 +478,22 @@ pub fn read_particles(path: &Path, step: usize) -> Result<Particles, ArchiveErro
     Ok(p)
 }
 
+/// Opens an archive for reading; returns the file and its path as text (for error messages).
+fn open_for_reading(path: &Path) -> Result<(hdf5::File, String), ArchiveError> {
+    init_hdf5();
+    let ps = path.display().to_string();
+    let f = hdf5::File::open(path).map_err(h5err(&ps))?;
+    Ok((f, ps))
+}
+
+/// Turns an HDF5 error into one naming the file.
+fn h5err(path: &str) -> impl Fn(hdf5::Error) -> ArchiveError + Copy + '_ {
+    move |source| ArchiveError::Hdf5 {
+        path: path.to_string(),
+        source,
+    }
+}
+
 /// One probe of `/probes`, read back: its samples and the attributes that describe it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProbeRecord {
@@ -504,13 +510,8 @@ pub struct ProbeRecord {
 /// Reads every probe of an archive's `/probes` (complete rows only), in name order; none when the
 /// archive has no `/probes`.
 pub fn read_probes(path: &Path) -> Result<Vec<ProbeRecord>, ArchiveError> {
-    init_hdf5();
-    let ps = path.display().to_string();
-    let e = |source| ArchiveError::Hdf5 {
-        path: ps.clone(),
-        source,
-    };
-    let f = hdf5::File::open(path).map_err(e)?;
+    let (f, ps) = open_for_reading(path)?;
+    let e = h5err(&ps);
     let Ok(group) = f.group("probes") else {
         return Ok(Vec::new());
     };
@@ -531,13 +532,8 @@ pub fn read_probes(path: &Path) -> Result<Vec<ProbeRecord>, ArchiveError> {
 
 /// Reads the per-step diagnostics of `/series` (complete rows only): column name and values.
 pub fn read_series_columns(path: &Path) -> Result<Vec<(String, Vec<f64>)>, ArchiveError> {
-    init_hdf5();
-    let ps = path.display().to_string();
-    let e = |source| ArchiveError::Hdf5 {
-        path: ps.clone(),
-        source,
-    };
-    let f = hdf5::File::open(path).map_err(e)?;
+    let (f, ps) = open_for_reading(path)?;
+    let e = h5err(&ps);
     let Ok(g) = f.group("series") else {
         return Ok(Vec::new());
     };

@@ -141,43 +141,36 @@ fn parse_number(field: &str, line: usize) -> Result<f64, AnalysisError> {
 /// `#` starts a comment, blank lines are skipped, and a first non-comment line with no numeric field is
 /// taken as a column header. Times must increase strictly (checked by [`check_series`]).
 pub fn read_series(text: &str) -> Result<Series, AnalysisError> {
-    let mut s = Series::default();
-    let mut seen_content = false;
-    for (i, raw) in text.lines().enumerate() {
-        let line = i + 1;
-        let Some(c) = content(raw) else { continue };
-        let f: Vec<&str> = fields(c).collect();
-        let header = !seen_content && f.iter().all(|x| x.parse::<f64>().is_err());
-        seen_content = true;
-        if header {
-            continue;
-        }
-        if f.len() != 2 {
-            return Err(AnalysisError::Parse {
-                line,
-                message: format!(
-                    "expected two columns (time, value), found {}; separate them by blanks or a comma",
-                    f.len()
-                ),
-            });
-        }
-        s.t.push(parse_number(f[0], line)?);
-        s.p.push(parse_number(f[1], line)?);
-    }
-    if s.t.len() < 2 {
-        return Err(AnalysisError::TooFewSamples {
-            what: "a time series",
-            needed: 2,
-            got: s.t.len(),
-        });
-    }
-    check_series(&s.t, &s.p)?;
-    Ok(s)
+    let mut cols = parse_table(text, 2, "a time series", |found| {
+        format!(
+            "expected two columns (time, value), found {found}; separate them by blanks or a comma"
+        )
+    })?
+    .into_iter();
+    let (t, p) = (
+        cols.next().unwrap_or_default(),
+        cols.next().unwrap_or_default(),
+    );
+    Ok(Series { t, p })
 }
 
 /// Reads a table of `columns` numeric columns (the first is time, strictly increasing) in the format of
-/// [`read_series`]: blanks or commas between fields, `#` comments, an optional header line.
+/// [`read_series`].
 pub fn read_columns(text: &str, columns: usize) -> Result<Vec<Vec<f64>>, AnalysisError> {
+    parse_table(text, columns, "a table", |found| {
+        format!("expected {columns} columns, found {found}")
+    })
+}
+
+/// The one reader behind [`read_series`] and [`read_columns`]: `columns` numbers per data line, the
+/// first column strictly increasing and every column finite; `mismatch` words the error for a line with
+/// another number of fields.
+fn parse_table(
+    text: &str,
+    columns: usize,
+    what: &'static str,
+    mismatch: impl Fn(usize) -> String,
+) -> Result<Vec<Vec<f64>>, AnalysisError> {
     let mut out = vec![Vec::new(); columns];
     let mut seen_content = false;
     for (i, raw) in text.lines().enumerate() {
@@ -192,7 +185,7 @@ pub fn read_columns(text: &str, columns: usize) -> Result<Vec<Vec<f64>>, Analysi
         if f.len() != columns {
             return Err(AnalysisError::Parse {
                 line,
-                message: format!("expected {columns} columns, found {}", f.len()),
+                message: mismatch(f.len()),
             });
         }
         for (col, field) in out.iter_mut().zip(&f) {
@@ -201,7 +194,7 @@ pub fn read_columns(text: &str, columns: usize) -> Result<Vec<Vec<f64>>, Analysi
     }
     if out[0].len() < 2 {
         return Err(AnalysisError::TooFewSamples {
-            what: "a table",
+            what,
             needed: 2,
             got: out[0].len(),
         });

@@ -6,9 +6,9 @@
 use super::pareto::{fronts, ErrorMeasure, MEASURES};
 use super::run::Row;
 use crate::plot::style::{
-    init_fonts, legend_corner, tick_text, titled, with_png, Area, DrawResult, AXIS_LABEL_SIZE,
-    BAND, EXPERIMENT, FONT, GATE, LEGEND_SIZE, MARGIN, MARGIN_RIGHT, PANEL_TITLE_SIZE, REFERENCE,
-    SIM_FILTERED, TICK_SIZE, TITLE_SIZE, X_LABEL_AREA, Y_LABEL_AREA,
+    draw_legend, init_fonts, legend_corner, tick_text, titled, with_png, Area, DrawResult,
+    AXIS_LABEL_SIZE, BAND, EXPERIMENT, FONT, GATE, MARGIN, MARGIN_RIGHT, PANEL_TITLE_SIZE,
+    REFERENCE, SIM_FILTERED, TICK_SIZE, TITLE_SIZE, X_LABEL_AREA, Y_LABEL_AREA,
 };
 use crate::plot::PlotError;
 use plotters::element::DashedPathElement;
@@ -383,16 +383,7 @@ fn draw_measure(
     let entries = colours.iter().filter(|(l, _)| present(l)).count() + 4;
     let refs: Vec<&[(f64, f64)]> = drawn.iter().map(|v| v.as_slice()).collect();
     let (lx, ly) = ((x0.log10(), x1.log10()), (y0.log10(), y1.log10()));
-    chart
-        .configure_series_labels()
-        .position(legend_corner(&refs, lx, ly, entries))
-        .margin(12)
-        .legend_area_size(34)
-        .border_style(RGBColor(150, 150, 150))
-        .background_style(WHITE.mix(0.88))
-        .label_font((FONT, LEGEND_SIZE))
-        .draw()?;
-    Ok(())
+    draw_legend(&mut chart, legend_corner(&refs, lx, ly, entries))
 }
 
 #[cfg(test)]

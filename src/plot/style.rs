@@ -441,6 +441,23 @@ const CORNERS: [SeriesLabelPosition; 4] = [
 
 /// The corner where the legend (of `entries` lines) hides the least data: points are counted in a
 /// box of the legend's rough size in each corner (long segments sampled along their length).
+/// The legend of every chart: a framed, slightly transparent box at `corner`.
+pub(crate) fn draw_legend<'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
+    corner: SeriesLabelPosition,
+) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .position(corner)
+        .margin(12)
+        .legend_area_size(34)
+        .border_style(RGBColor(150, 150, 150))
+        .background_style(WHITE.mix(0.88))
+        .label_font((FONT, LEGEND_SIZE))
+        .draw()?;
+    Ok(())
+}
+
 pub(crate) fn legend_corner(
     paths: &[&[(f64, f64)]],
     xr: (f64, f64),
@@ -719,15 +736,7 @@ pub(crate) fn draw_panel(area: &Area, p: &Panel) -> DrawResult {
     let entries = labelled + p.shades.len();
     if entries > 0 {
         let refs: Vec<&[(f64, f64)]> = drawn.iter().map(|v| v.as_slice()).collect();
-        chart
-            .configure_series_labels()
-            .position(legend_corner(&refs, xr, yr, entries))
-            .margin(12)
-            .legend_area_size(34)
-            .border_style(RGBColor(150, 150, 150))
-            .background_style(WHITE.mix(0.88))
-            .label_font((FONT, LEGEND_SIZE))
-            .draw()?;
+        draw_legend(&mut chart, legend_corner(&refs, xr, yr, entries))?;
     }
     Ok(())
 }

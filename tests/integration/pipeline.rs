@@ -3,28 +3,17 @@
 //! it; a failing stage stops the pipeline with its error and keeps the stamps of the stages before it;
 //! the report holds the metrics with the case's tolerances and pass or fail.
 
-use super::support::{fvp, fvp_ok, write_case};
+use super::support::{fvp, fvp_ok, small_dam_break, write_case, WALL_AND_GAUGE};
 use std::path::Path;
+use std::sync::LazyLock;
 
-/// A 2D dam break in a 0.6 m tank (110 fluid particles) with a level gauge compared with a synthetic
+/// The small 2D dam break (100 fluid particles) with a level gauge compared with a synthetic
 /// "experiment": the still-water depth, 0.2 m, at all times.
-const CASE: &str = r#"
-name = "pipeline_dam_break"
-dimension = 2
-[particles]
-spacing_m = 0.02
-[tank]
-length_m = 0.6
-height_m = 0.4
-[[water]]
-x_m = [0.0, 0.2]
-z_m = [0.0, 0.2]
-[gate]
-x_m = 0.2
-lift_law = "constant_speed"
-lift_speed_mps = 2.0
-[method]
-clip_negative_pressure = true
+static CASE: LazyLock<String> = LazyLock::new(|| {
+    small_dam_break(
+        "pipeline_dam_break",
+        &format!(
+            r#"
 [relax]
 min_time_s = 0.05
 end_time_s = 0.1
@@ -45,17 +34,10 @@ max_abs = 0.5
 probe = "gauge"
 metric = "rms_error"
 max_abs = 1e-9
-[[probe]]
-kind = "pressure"
-name = "wall_low"
-centre_m = [0.6, 0.0, 0.02]
-normal = [-1.0, 0.0, 0.0]
-diameter_m = 0.01
-[[probe]]
-kind = "level"
-name = "gauge"
-x_m = 0.1
-"#;
+{WALL_AND_GAUGE}"#
+        ),
+    )
+});
 
 const MANIFEST: &str = r#"
 name = "still water"
@@ -71,7 +53,7 @@ fn setup(dir: &Path) -> std::path::PathBuf {
     let data = dir.join("data").join("still");
     std::fs::create_dir_all(&data).unwrap();
     std::fs::write(data.join("depth.dat"), "0.0 0.2\n0.1 0.2\n0.3 0.2\n").unwrap();
-    write_case(dir, CASE)
+    write_case(dir, &CASE)
 }
 
 fn pipeline(case: &Path, out: &Path) -> String {

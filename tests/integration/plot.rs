@@ -4,29 +4,18 @@
 //! plots only, and folders without archives or with missing experiment data are refused with a message
 //! that says what to do.
 
-use super::support::{fvp, fvp_ok, write_case};
+use super::support::{fvp, fvp_ok, small_dam_break, write_case, WALL_AND_GAUGE};
 use fvp::plot::PlotFile;
 use std::collections::BTreeSet;
 use std::ffi::OsStr;
 use std::path::Path;
+use std::sync::LazyLock;
 
-const CASE: &str = r#"
-name = "tiny_plot"
-dimension = 2
-[particles]
-spacing_m = 0.02
-[tank]
-length_m = 0.6
-height_m = 0.4
-[[water]]
-x_m = [0.0, 0.2]
-z_m = [0.0, 0.2]
-[gate]
-x_m = 0.2
-lift_law = "constant_speed"
-lift_speed_mps = 2.0
-[method]
-clip_negative_pressure = true
+static CASE: LazyLock<String> = LazyLock::new(|| {
+    small_dam_break(
+        "tiny_plot",
+        &format!(
+            r#"
 [relax]
 min_time_s = 0.02
 end_time_s = 0.05
@@ -37,20 +26,13 @@ end_time_s = 0.3
 snapshot_interval_s = 0.05
 [validation]
 snapshot_times_s = [0.1, 0.25, 0.26]
-[[probe]]
-kind = "pressure"
-name = "wall_low"
-centre_m = [0.6, 0.0, 0.02]
-normal = [-1.0, 0.0, 0.0]
-diameter_m = 0.01
-[[probe]]
-kind = "level"
-name = "gauge"
-x_m = 0.1
-[[probe]]
+{WALL_AND_GAUGE}[[probe]]
 kind = "front"
 name = "front"
-"#;
+"#
+        ),
+    )
+});
 
 const MANIFEST: &str = r#"
 name = "self"
@@ -186,7 +168,7 @@ fn names(list: &[&str]) -> BTreeSet<String> {
 #[test]
 fn plot_draws_every_figure_the_folder_supports() {
     let dir = tempfile::tempdir().unwrap();
-    let case = write_case(dir.path(), CASE);
+    let case = write_case(dir.path(), &CASE);
     let run = dir.path().join("run");
     for stage in ["relax", "simulate"] {
         fvp_ok(&[arg(stage), case.as_os_str(), arg("-o"), run.as_os_str()]);

@@ -3,28 +3,19 @@
 //! geometry is refused; a run killed with SIGKILL leaves a readable archive. The case clips negative
 //! pressures (METHOD.md section 6): in paper mode this coarse 2D surge blows up at the wall impact.
 
-use super::support::{assert_refuses_overwrite, fvp, fvp_ok, write_case};
+use super::support::{
+    assert_refuses_overwrite, fvp, fvp_ok, small_dam_break, write_case, WALL_AND_GAUGE,
+};
 use std::path::Path;
 use std::process::Command;
+use std::sync::LazyLock;
 use std::time::{Duration, Instant};
 
-const CASE: &str = r#"
-name = "small_dam_break"
-dimension = 2
-[particles]
-spacing_m = 0.02
-[tank]
-length_m = 0.6
-height_m = 0.4
-[[water]]
-x_m = [0.0, 0.2]
-z_m = [0.0, 0.2]
-[gate]
-x_m = 0.2
-lift_law = "constant_speed"
-lift_speed_mps = 2.0
-[method]
-clip_negative_pressure = true
+static CASE: LazyLock<String> = LazyLock::new(|| {
+    small_dam_break(
+        "small_dam_break",
+        &format!(
+            r#"
 [relax]
 min_time_s = 0.05
 end_time_s = 0.1
@@ -33,25 +24,18 @@ pressure_change_rel = 1.0
 [simulate]
 end_time_s = 0.4
 snapshot_interval_s = 0.05
-[[probe]]
-kind = "pressure"
-name = "wall_low"
-centre_m = [0.6, 0.0, 0.02]
-normal = [-1.0, 0.0, 0.0]
-diameter_m = 0.01
-[[probe]]
-kind = "level"
-name = "gauge"
-x_m = 0.1
-[[probe]]
+{WALL_AND_GAUGE}[[probe]]
 kind = "front"
 name = "front"
-"#;
+"#
+        ),
+    )
+});
 
 #[test]
 fn dam_break_writes_its_archive_and_summaries() {
     let dir = tempfile::tempdir().unwrap();
-    let case = write_case(dir.path(), CASE);
+    let case = write_case(dir.path(), &CASE);
     let out = dir.path().join("run");
     fvp_ok(&[
         std::ffi::OsStr::new("relax"),
@@ -126,7 +110,7 @@ fn dam_break_writes_its_archive_and_summaries() {
     // The archive: 1 + 8 snapshots, probe series as long as the run, the case text as given.
     let c = fvp::archive::inspect(&out.join("run.h5")).unwrap();
     assert_eq!(c.format, "fvp-run");
-    assert_eq!(c.case_text, CASE);
+    assert_eq!(c.case_text, *CASE);
     assert_eq!(c.steps.len(), 9, "{:?}", c.steps);
     assert!((c.steps[8].0 - 0.4).abs() < 1e-6);
     let f = hdf5::File::open(out.join("run.h5")).unwrap();
@@ -172,7 +156,7 @@ fn dam_break_writes_its_archive_and_summaries() {
 #[test]
 fn relax_file_of_another_geometry_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let case = write_case(dir.path(), CASE);
+    let case = write_case(dir.path(), &CASE);
     let out = dir.path().join("a");
     fvp_ok(&[
         std::ffi::OsStr::new("relax"),
@@ -351,7 +335,7 @@ fn a_resumed_run_continues_the_uninterrupted_one() {
 #[test]
 fn analyze_reduces_probes_and_compares_with_an_experiment() {
     let dir = tempfile::tempdir().unwrap();
-    let case = write_case(dir.path(), CASE);
+    let case = write_case(dir.path(), &CASE);
     let out = dir.path().join("run");
     fvp_ok(&[
         std::ffi::OsStr::new("simulate"),
