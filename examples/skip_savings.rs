@@ -12,7 +12,8 @@
 //! 6. Relaxation that stops when settled: the X2 still water with its stop rule against running on to its
 //!    end time.
 //!
-//! Timings are wall-clock on the machine it runs on (release build); steps are preceded by warm-up steps.
+//! Timings are wall-clock on the machine it runs on (release build); steps are preceded by warm-up steps,
+//! and each pair of runs is repeated three times, keeping the fastest of each.
 
 use fvp::archive::{ArchiveWriter, Provenance};
 use fvp::case::Case;
@@ -64,9 +65,17 @@ fn max_difference(a: &[(u32, f64)], b: &[(u32, f64)]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Times the run with every skip and with `off`, alternately, three times each; the fastest of each is
+/// kept (the others are the machine's noise).
 fn compare(what: &str, case: &Case, scene: &Scene, off: Skips, steps: usize) -> anyhow::Result<()> {
-    let (on_ms, on_p, rows) = time_steps(case, Skips::default(), scene.clone(), steps)?;
-    let (off_ms, off_p, _) = time_steps(case, off, scene.clone(), steps)?;
+    let (mut on_ms, mut off_ms) = (f64::MAX, f64::MAX);
+    let (mut on_p, mut off_p, mut rows) = (Vec::new(), Vec::new(), 0);
+    for _ in 0..3 {
+        let (ms, p, r) = time_steps(case, Skips::default(), scene.clone(), steps)?;
+        (on_ms, on_p, rows) = (on_ms.min(ms), p, r);
+        let (ms, p, _) = time_steps(case, off, scene.clone(), steps)?;
+        (off_ms, off_p) = (off_ms.min(ms), p);
+    }
     println!(
         "| {what} | {:.2} | {:.2} | {:.1} % | {:.1e} | {} particles, {rows} unknowns |",
         off_ms,
