@@ -46,12 +46,18 @@ impl Provenance {
 pub fn sha256_hex(bytes: &[u8]) -> String {
     let mut h = Sha256::new();
     h.update(bytes);
+    hex(h)
+}
+
+fn hex(h: Sha256) -> String {
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// SHA-256 of a file, hex.
+/// SHA-256 of a file, hex, read in a stream (a run archive can be larger than memory should hold).
 pub fn file_hash(path: &Path) -> std::io::Result<String> {
-    Ok(sha256_hex(&std::fs::read(path)?))
+    let mut h = Sha256::new();
+    std::io::copy(&mut std::fs::File::open(path)?, &mut h)?;
+    Ok(hex(h))
 }
 
 /// Now as ISO 8601 UTC.
@@ -124,10 +130,7 @@ impl ArchiveWriter {
     ) -> Result<ArchiveWriter, ArchiveError> {
         init_hdf5();
         let p = path.display().to_string();
-        let file = hdf5::File::create(path).map_err(|e| ArchiveError::Hdf5 {
-            path: p.clone(),
-            source: e,
-        })?;
+        let file = hdf5::File::create(path).map_err(h5err(&p))?;
         let w = ArchiveWriter {
             file,
             path: p,
@@ -186,10 +189,7 @@ impl ArchiveWriter {
         init_hdf5();
         let contents = inspect(path)?;
         let p = path.display().to_string();
-        let file = hdf5::File::open_rw(path).map_err(|e| ArchiveError::Hdf5 {
-            path: p.clone(),
-            source: e,
-        })?;
+        let file = hdf5::File::open_rw(path).map_err(h5err(&p))?;
         let w = ArchiveWriter {
             file,
             path: p,
@@ -476,6 +476,37 @@ pub fn read_particles(path: &Path, step: usize) -> Result<Particles, ArchiveErro
         }
     }
     Ok(p)
+}
+
+/// Any attribute as text: strings as they are, numbers (scalar or array) formatted, other types by
+/// their type's name.
+pub fn attr_text(loc: &hdf5::Location, name: &str) -> Option<String> {
+    let a = loc.attr(name).ok()?;
+    let desc = a.dtype().ok()?.to_descriptor().ok()?;
+    let scalar = a.is_scalar();
+    let text = match desc {
+        hdf5::types::TypeDescriptor::VarLenUnicode => {
+            a.read_scalar::<VarLenUnicode>().ok()?.to_string()
+        }
+        hdf5::types::TypeDescriptor::Integer(_)
+        | hdf5::types::TypeDescriptor::Unsigned(_)
+        | hdf5::types::TypeDescriptor::Boolean => {
+            if scalar {
+                a.read_scalar::<i64>().ok()?.to_string()
+            } else {
+                format!("{:?}", a.read_raw::<i64>().ok()?)
+            }
+        }
+        hdf5::types::TypeDescriptor::Float(_) => {
+            if scalar {
+                a.read_scalar::<f64>().ok()?.to_string()
+            } else {
+                format!("{:?}", a.read_raw::<f64>().ok()?)
+            }
+        }
+        other => format!("({other})"),
+    };
+    Some(text)
 }
 
 /// Opens an archive for reading; returns the file and its path as text (for error messages).

@@ -166,23 +166,15 @@ fn table(head: &[&str], rows: &[Vec<String>]) -> String {
 
 /// `/provenance` attributes of an archive, in file order of interest.
 fn provenance(h5: &Path) -> Vec<(String, String)> {
+    use crate::archive::attr_text;
     crate::archive::init_hdf5();
     let Ok(f) = hdf5::File::open(h5) else {
         return Vec::new();
     };
-    let mut out = Vec::new();
-    if let Ok(a) = f
-        .attr("created")
-        .and_then(|a| a.read_scalar::<hdf5::types::VarLenUnicode>())
-    {
-        out.push(("created".into(), a.as_str().to_string()));
-    }
-    if let Ok(a) = f
-        .attr("fvp_version")
-        .and_then(|a| a.read_scalar::<hdf5::types::VarLenUnicode>())
-    {
-        out.push(("fvp version".into(), a.as_str().to_string()));
-    }
+    let mut out: Vec<(String, String)> = [("created", "created"), ("fvp_version", "fvp version")]
+        .into_iter()
+        .filter_map(|(attr, label)| Some((label.to_string(), attr_text(&f, attr)?)))
+        .collect();
     if let Ok(g) = f.group("provenance") {
         for name in [
             "git_commit",
@@ -192,13 +184,7 @@ fn provenance(h5: &Path) -> Vec<(String, String)> {
             "parent_file",
             "parent_sha256",
         ] {
-            let value = g.attr(name).ok().and_then(|a| {
-                a.read_scalar::<hdf5::types::VarLenUnicode>()
-                    .map(|s| s.as_str().to_string())
-                    .or_else(|_| a.read_scalar::<i64>().map(|i| i.to_string()))
-                    .ok()
-            });
-            if let Some(v) = value.filter(|v| !v.is_empty()) {
+            if let Some(v) = attr_text(&g, name).filter(|v| !v.is_empty()) {
                 out.push((name.replace('_', " "), v));
             }
         }

@@ -3,7 +3,6 @@
 
 use anyhow::{bail, Context};
 use clap::Args;
-use hdf5::types::{TypeDescriptor, VarLenUnicode};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -211,29 +210,9 @@ fn bytes(n: u64) -> String {
 }
 
 /// An attribute as text (strings, integers, floats and arrays of them); long text is cut.
+/// An attribute as text, cut to the width of a line.
 fn attr_text(loc: &hdf5::Location, name: &str) -> Option<String> {
-    let a = loc.attr(name).ok()?;
-    let desc = a.dtype().ok()?.to_descriptor().ok()?;
-    let scalar = a.is_scalar();
-    let text = match desc {
-        TypeDescriptor::VarLenUnicode => a.read_scalar::<VarLenUnicode>().ok()?.to_string(),
-        TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_) | TypeDescriptor::Boolean => {
-            if scalar {
-                a.read_scalar::<i64>().ok()?.to_string()
-            } else {
-                format!("{:?}", a.read_raw::<i64>().ok()?)
-            }
-        }
-        TypeDescriptor::Float(_) => {
-            if scalar {
-                a.read_scalar::<f64>().ok()?.to_string()
-            } else {
-                format!("{:?}", a.read_raw::<f64>().ok()?)
-            }
-        }
-        other => format!("({other})"),
-    };
-    Some(cut(&text))
+    fvp::archive::attr_text(loc, name).map(|t| cut(&t))
 }
 
 fn cut(s: &str) -> String {
