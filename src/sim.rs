@@ -464,13 +464,15 @@ impl Simulation {
         // tank that also holds a separate body of water with a free surface is not handled.
         // Free-surface share of a fluid row: its row sum (the term (p_i / R) max(A - S_i, 0)) over its
         // diagonal; 0.3 and more at a real free surface.
-        let surface = unknown_rows
+        // The scan stops at the first free-surface row, so an open tank pays for a few rows only.
+        let has_surface = unknown_rows
             .iter()
             .enumerate()
             .filter(|(_, &r)| kind[rows[r as usize] as usize].is_fluid())
-            .map(|(u, _)| (a.diag[u] + a.val[a.start[u]..a.end[u]].iter().sum::<f64>()) / a.diag[u])
-            .fold(0.0, f64::max);
-        let near_closed = nu_count > 0 && surface < 0.1;
+            .any(|(u, _)| {
+                (a.diag[u] + a.val[a.start[u]..a.end[u]].iter().sum::<f64>()) / a.diag[u] >= 0.1
+            });
+        let near_closed = nu_count > 0 && !has_surface;
         if near_closed {
             let mb = rhs.iter().sum::<f64>() / nu_count as f64;
             rhs.iter_mut().for_each(|v| *v -= mb);
