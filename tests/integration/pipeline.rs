@@ -3,7 +3,7 @@
 //! it; a failing stage stops the pipeline with its error and keeps the stamps of the stages before it;
 //! the report holds the metrics with the case's tolerances and pass or fail.
 
-use super::support::{fvp, fvp_ok, small_dam_break, write_case, WALL_AND_GAUGE};
+use super::support::{fvp, run_stage, small_dam_break, write_case, WALL_AND_GAUGE};
 use std::path::Path;
 use std::sync::LazyLock;
 
@@ -57,12 +57,7 @@ fn setup(dir: &Path) -> std::path::PathBuf {
 }
 
 fn pipeline(case: &Path, out: &Path) -> String {
-    let o = fvp_ok(&[
-        "pipeline".as_ref(),
-        case.as_os_str(),
-        "-o".as_ref(),
-        out.as_os_str(),
-    ]);
+    let o = run_stage("pipeline", case, out);
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 

@@ -4,7 +4,7 @@
 //! plots only, and folders without archives or with missing experiment data are refused with a message
 //! that says what to do.
 
-use super::support::{fvp, fvp_ok, small_dam_break, write_case, WALL_AND_GAUGE};
+use super::support::{fvp, fvp_ok, run_stage, small_dam_break, write_case, WALL_AND_GAUGE};
 use fvp::plot::PlotFile;
 use std::collections::BTreeSet;
 use std::ffi::OsStr;
@@ -171,7 +171,7 @@ fn plot_draws_every_figure_the_folder_supports() {
     let case = write_case(dir.path(), &CASE);
     let run = dir.path().join("run");
     for stage in ["relax", "simulate"] {
-        fvp_ok(&[arg(stage), case.as_os_str(), arg("-o"), run.as_os_str()]);
+        run_stage(stage, &case, &run);
     }
     let data = dir.path().join("data");
     write_experiment(&probe_rows(&run), &data.join("exp"));

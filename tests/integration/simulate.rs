@@ -4,7 +4,7 @@
 //! pressures (METHOD.md section 6): in paper mode this coarse 2D surge blows up at the wall impact.
 
 use super::support::{
-    assert_refuses_overwrite, fvp, fvp_ok, small_dam_break, write_case, WALL_AND_GAUGE,
+    assert_refuses_overwrite, fvp, run_stage, small_dam_break, write_case, WALL_AND_GAUGE,
 };
 use std::path::Path;
 use std::process::Command;
@@ -37,18 +37,8 @@ fn dam_break_writes_its_archive_and_summaries() {
     let dir = tempfile::tempdir().unwrap();
     let case = write_case(dir.path(), &CASE);
     let out = dir.path().join("run");
-    fvp_ok(&[
-        std::ffi::OsStr::new("relax"),
-        case.as_os_str(),
-        "-o".as_ref(),
-        out.as_os_str(),
-    ]);
-    fvp_ok(&[
-        std::ffi::OsStr::new("simulate"),
-        case.as_os_str(),
-        "-o".as_ref(),
-        out.as_os_str(),
-    ]);
+    run_stage("relax", &case, &out);
+    run_stage("simulate", &case, &out);
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("simulate.json")).unwrap()).unwrap();
     // Started from the relax file of the same folder.
@@ -158,12 +148,7 @@ fn relax_file_of_another_geometry_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let case = write_case(dir.path(), &CASE);
     let out = dir.path().join("a");
-    fvp_ok(&[
-        std::ffi::OsStr::new("relax"),
-        case.as_os_str(),
-        "-o".as_ref(),
-        out.as_os_str(),
-    ]);
+    run_stage("relax", &case, &out);
     let other = dir.path().join("other.toml");
     std::fs::write(
         &other,
@@ -269,12 +254,7 @@ fn a_resumed_run_continues_the_uninterrupted_one() {
         &CASE.replace("end_time_s = 0.4", "end_time_s = 0.3"),
     );
     let a = dir.path().join("a");
-    fvp_ok(&[
-        std::ffi::OsStr::new("simulate"),
-        full.as_os_str(),
-        "-o".as_ref(),
-        a.as_os_str(),
-    ]);
+    run_stage("simulate", &full, &a);
     // The same run stopped at 0.15 s, then resumed to 0.3 s.
     let short = dir.path().join("short.toml");
     std::fs::write(
@@ -283,12 +263,7 @@ fn a_resumed_run_continues_the_uninterrupted_one() {
     )
     .unwrap();
     let b = dir.path().join("b");
-    fvp_ok(&[
-        std::ffi::OsStr::new("simulate"),
-        short.as_os_str(),
-        "-o".as_ref(),
-        b.as_os_str(),
-    ]);
+    run_stage("simulate", &short, &b);
     let res = fvp()
         .arg("simulate")
         .arg(&full)
@@ -337,12 +312,7 @@ fn analyze_reduces_probes_and_compares_with_an_experiment() {
     let dir = tempfile::tempdir().unwrap();
     let case = write_case(dir.path(), &CASE);
     let out = dir.path().join("run");
-    fvp_ok(&[
-        std::ffi::OsStr::new("simulate"),
-        case.as_os_str(),
-        "-o".as_ref(),
-        out.as_os_str(),
-    ]);
+    run_stage("simulate", &case, &out);
     // Two "trials" made from the run's own wall sensor: the series itself and 1.1 times it, in kPa and
     // milliseconds (the manifest's scales undo that).
     let rows = csv_rows(&out.join("probes.csv"));

@@ -23,6 +23,16 @@ pub fn fvp_ok<S: AsRef<OsStr>>(args: &[S]) -> Output {
     out
 }
 
+/// Runs `fvp STAGE CASE -o OUT` and asserts that it succeeds.
+pub fn run_stage(stage: &str, case: &Path, out: &Path) -> Output {
+    fvp_ok(&[
+        OsStr::new(stage),
+        case.as_os_str(),
+        OsStr::new("-o"),
+        out.as_os_str(),
+    ])
+}
+
 /// Asserts that `fvp STAGE CASE -o OUT` refuses to replace the existing output and names `--force`.
 pub fn assert_refuses_overwrite(stage: &str, case: &Path, out: &Path) {
     let again = fvp()
