@@ -480,6 +480,22 @@ pub struct SolverOptions {
     /// top of the domain, 2 sqrt(2 g Z) (no particle of a sound run gets near it).
     #[serde(default)]
     pub max_speed_mps: Option<f64>,
+    /// The preconditioner of the pressure solve. The solution is the same to `tolerance`; only the run
+    /// time changes.
+    #[serde(default)]
+    pub preconditioner: PreconditionerKind,
+}
+
+/// The preconditioner of the pressure CG.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PreconditionerKind {
+    /// The diagonal of the matrix.
+    Jacobi,
+    /// A V-cycle of the aggregation multigrid on the cell grid (`fvp::solver::multigrid`); Jacobi where
+    /// the water has no free surface (a filled closed tank, whose matrix is singular).
+    #[default]
+    Multigrid,
 }
 fn default_tol() -> f64 {
     1.0e-8
@@ -493,6 +509,7 @@ impl Default for SolverOptions {
             tolerance: default_tol(),
             max_iterations: default_max_iter(),
             max_speed_mps: None,
+            preconditioner: PreconditionerKind::default(),
         }
     }
 }

@@ -4,11 +4,13 @@
 //! cleanly (non-finite values, a solver that does not converge) and the per-step diagnostics.
 
 use crate::case::{
-    Case, LaplacianForm, MethodOptions, SolverOptions, TimePolicy, TimeSpec, ViscosityScheme,
+    Case, LaplacianForm, MethodOptions, PreconditionerKind, SolverOptions, TimePolicy, TimeSpec,
+    ViscosityScheme,
 };
 use crate::method::{self, Geometry, Pair};
 use crate::neighbours::{split_ranges, split_rows, NeighbourSearch};
 use crate::scene::{Kind, Scene};
+use crate::solver::multigrid::{Multigrid, MultigridOptions};
 use crate::solver::{self, SolveStats, SymMatrix};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
@@ -66,6 +68,8 @@ pub struct Params {
     pub skin: f64,
     /// What the step leaves out because the scene does not need it (all on by default).
     pub skips: Skips,
+    /// Settings of the multigrid preconditioner (`solver.preconditioner = "multigrid"`).
+    pub multigrid: MultigridOptions,
 }
 
 /// Work the time loop skips because a scene does not need it. Every skip is exact: turning one off
@@ -107,6 +111,7 @@ impl Params {
             time: case.time.clone(),
             skin: 0.3 * d,
             skips: Skips::default(),
+            multigrid: MultigridOptions::default(),
         }
     }
 }
@@ -177,6 +182,20 @@ pub struct Simulation {
     matrix: SymMatrix,
     /// Pressure of the step before the last, by particle id (NaN where unknown), for the warm start.
     previous_pressure: Vec<f64>,
+    /// Keep a copy of each step's pressure system in `last_system` (for solver benchmarks).
+    pub record_system: bool,
+    pub last_system: Option<PressureSystem>,
+}
+
+/// One step's pressure system as the solver saw it.
+#[derive(Debug, Clone)]
+pub struct PressureSystem {
+    pub matrix: SymMatrix,
+    pub rhs: Vec<f64>,
+    /// The warm start (the extrapolated pressure).
+    pub guess: Vec<f64>,
+    /// Position of each unknown, m.
+    pub positions: Vec<[f64; 3]>,
 }
 
 const NONE: u32 = u32::MAX;
@@ -194,6 +213,8 @@ impl Simulation {
             speed_limit,
             matrix: SymMatrix::default(),
             previous_pressure: Vec::new(),
+            record_system: false,
+            last_system: None,
             params,
             scene,
             time: 0.0,
@@ -383,17 +404,26 @@ impl Simulation {
         a.diag.resize(nu_count, 0.0);
         a.col.resize(nslots, 0);
         a.val.resize(nslots, 0.0);
+        // The multigrid smoother reads a single-precision copy of the values (solver::multigrid).
+        let single = self.params.solver.preconditioner == PreconditionerKind::Multigrid;
+        a.val32.resize(if single { nslots } else { 0 }, 0.0);
         let mut rhs = vec![0.0; nu_count];
         {
             let slots = |r: &u32| (lists.start[*r as usize], lists.start[*r as usize + 1]);
             let cols = split_ranges(&mut a.col, unknown_rows.iter().map(slots));
             let vals = split_ranges(&mut a.val, unknown_rows.iter().map(slots));
+            let mut vals32 = if single {
+                split_ranges(&mut a.val32, unknown_rows.iter().map(slots))
+            } else {
+                Vec::new()
+            };
+            vals32.resize_with(nu_count, Default::default);
             cols.into_par_iter()
-                .zip(vals.into_par_iter())
+                .zip(vals.into_par_iter().zip(vals32.into_par_iter()))
                 .zip(a.diag.par_iter_mut().zip(rhs.par_iter_mut()))
                 .zip(a.end.par_iter_mut().zip(a.start.par_iter()))
                 .zip(unknown_rows.par_iter())
-                .for_each(|((((cs, vs), (d, b)), (end, start)), &r)| {
+                .for_each(|((((cs, (vs, v32)), (d, b)), (end, start)), &r)| {
                     let i = rows[r as usize] as usize;
                     let pairs = self.row_pairs(r as usize);
                     let fluid = kind[i].is_fluid();
@@ -407,6 +437,9 @@ impl Simulation {
                         let w = g.kappa(form, q.r()) * q.ds;
                         cs[k] = ju;
                         vs[k] = -w;
+                        if let Some(v) = v32.get_mut(k) {
+                            *v = -w as f32;
+                        }
                         diag += w;
                         k += 1;
                     }
@@ -457,6 +490,11 @@ impl Simulation {
                 }
             })
             .collect();
+        let guess = if self.record_system {
+            x.clone()
+        } else {
+            Vec::new()
+        };
         // Water with (almost) no free surface, e.g. a filled closed tank: the matrix is singular or nearly
         // so, with the constant as its null vector (METHOD.md section 5). The source is made consistent
         // (zero mean) and the level fixed after the solve (below). The test is over all fluid rows at once,
@@ -477,13 +515,33 @@ impl Simulation {
             let mb = rhs.iter().sum::<f64>() / nu_count as f64;
             rhs.iter_mut().for_each(|v| *v -= mb);
         }
-        let stats = solver::pcg(
-            &a,
-            &rhs,
-            &mut x,
-            self.params.solver.tolerance,
-            self.params.solver.max_iterations,
-        );
+        let stats = {
+            let (tol, max_iter) = (
+                self.params.solver.tolerance,
+                self.params.solver.max_iterations,
+            );
+            if self.params.solver.preconditioner == PreconditionerKind::Multigrid && !near_closed {
+                let at: Vec<[f64; 3]> = unknown_rows
+                    .iter()
+                    .map(|&r| pos[rows[r as usize] as usize])
+                    .collect();
+                let mg = Multigrid::new(&a, &at, g.spacing, self.params.multigrid);
+                solver::pcg_with(&a, &mg, &rhs, &mut x, tol, max_iter)
+            } else {
+                solver::pcg(&a, &rhs, &mut x, tol, max_iter)
+            }
+        };
+        if self.record_system {
+            self.last_system = Some(PressureSystem {
+                matrix: a.clone(),
+                rhs: rhs.clone(),
+                guess: guess.clone(),
+                positions: unknown_rows
+                    .iter()
+                    .map(|&r| pos[rows[r as usize] as usize])
+                    .collect(),
+            });
+        }
         if near_closed {
             // Gauge, a convention (an incompressible filled tank has no pressure level of its own): on
             // average over the fluid, p = rho g (H - z), i.e. p = 0 at the lid.
@@ -874,6 +932,25 @@ z_m = [0.0, 0.2]
             let mut x = vec![0.0; n];
             let st = solver::pcg(a, &b, &mut x, 1e-12, 10_000);
             assert!(st.converged, "{st:?}");
+            // The multigrid preconditioner reaches the same solution in far fewer iterations.
+            let mut at = vec![[0.0; 3]; n];
+            for (i, &u) in sim.unknown_map().iter().enumerate() {
+                if u != NONE {
+                    at[u as usize] = sim.scene.particles.pos[i];
+                }
+            }
+            let mg = Multigrid::new(
+                a,
+                &at,
+                case.particles.spacing_m,
+                MultigridOptions::default(),
+            );
+            let mut xm = vec![0.0; n];
+            let sm = solver::pcg_with(a, &mg, &b, &mut xm, 1e-12, 10_000);
+            assert!(
+                sm.converged && sm.iterations < st.iterations,
+                "{sm:?} against {st:?}"
+            );
             let dense = a.to_sprs().to_dense();
             let m = nalgebra::DMatrix::from_fn(n, n, |i, j| dense[[i, j]]);
             let chol = m
@@ -885,6 +962,11 @@ z_m = [0.0, 0.2]
                 err <= 1e-8 * want.amax(),
                 "gate {gate}: max error {err}, scale {}",
                 want.amax()
+            );
+            let err = (0..n).map(|i| (xm[i] - want[i]).abs()).fold(0.0, f64::max);
+            assert!(
+                err <= 1e-8 * want.amax(),
+                "gate {gate}: multigrid error {err}"
             );
         }
     }

@@ -1,8 +1,11 @@
 //! The pressure system: a sparse symmetric positive-definite matrix (the negated Laplacian of eq. 6) and a
-//! Jacobi-preconditioned conjugate-gradient solver written for it — warm-started from the last pressure,
+//! preconditioned conjugate-gradient solver written for it (Jacobi, or the aggregation multigrid of
+//! [`multigrid`]) — warm-started from the last pressure,
 //! with a parallel matrix-vector product and deterministic (fixed-order) reductions.
 
 use rayon::prelude::*;
+
+pub mod multigrid;
 
 /// A symmetric matrix stored as its diagonal and its off-diagonal part (both triangles) in padded CSR
 /// form: row i's entries are `start[i]..end[i]` of `col` and `val` (rows may leave unused slots, so that
@@ -14,9 +17,30 @@ pub struct SymMatrix {
     pub end: Vec<usize>,
     pub col: Vec<u32>,
     pub val: Vec<f64>,
+    /// `val` in single precision, for the multigrid smoother; filled by an assembly that has the values
+    /// at hand (the pressure matrix's), else empty.
+    pub val32: Vec<f32>,
 }
 
-const CHUNK: usize = 1024;
+pub(crate) const CHUNK: usize = 1024;
+
+/// Vectors shorter than this are processed on the calling thread: waking the pool would cost more than
+/// the work (the coarse levels of the multigrid, small 2D systems).
+const SEQUENTIAL_BELOW: usize = 4 * CHUNK;
+
+/// Calls `f(first_index, chunk)` on consecutive chunks of `out`, in parallel for long vectors.
+#[inline]
+pub(crate) fn for_chunks<T: Send>(out: &mut [T], f: impl Fn(usize, &mut [T]) + Sync + Send) {
+    if out.len() < SEQUENTIAL_BELOW {
+        out.chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, o)| f(c * CHUNK, o));
+    } else {
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, o)| f(c * CHUNK, o));
+    }
+}
 
 impl SymMatrix {
     pub fn n(&self) -> usize {
@@ -39,45 +63,48 @@ impl SymMatrix {
             end,
             col,
             val,
+            val32: Vec::new(),
         }
+    }
+
+    /// (A x)_i.
+    #[inline]
+    pub fn row_times(&self, i: usize, x: &[f64]) -> f64 {
+        let (s, e) = (self.start[i], self.end[i]);
+        self.diag[i] * x[i] + sparse_dot(&self.col[s..e], &self.val[s..e], x)
     }
 
     /// y = A x, rows in parallel.
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
-        y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ys)| {
-            let base = c * CHUNK;
+        for_chunks(y, |base, ys| {
             for (k, yi) in ys.iter_mut().enumerate() {
-                let i = base + k;
-                let mut s = self.diag[i] * x[i];
-                for e in self.start[i]..self.end[i] {
-                    s += self.val[e] * x[self.col[e] as usize];
-                }
-                *yi = s;
+                *yi = self.row_times(base + k, x);
             }
         });
     }
 
     /// y = A x, returning x . y (fixed-order reduction).
     pub fn mul_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
-        let parts: Vec<f64> = y
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .map(|(c, ys)| {
-                let base = c * CHUNK;
-                let mut acc = 0.0;
-                for (k, yi) in ys.iter_mut().enumerate() {
-                    let i = base + k;
-                    let mut s = self.diag[i] * x[i];
-                    for e in self.start[i]..self.end[i] {
-                        s += self.val[e] * x[self.col[e] as usize];
-                    }
-                    *yi = s;
-                    acc += s * x[i];
-                }
-                acc
-            })
-            .collect();
-        parts.iter().sum()
+        for_chunks_sum(y, |base, ys| {
+            let mut acc = 0.0;
+            for (k, yi) in ys.iter_mut().enumerate() {
+                let i = base + k;
+                let s = self.row_times(i, x);
+                *yi = s;
+                acc += s * x[i];
+            }
+            acc
+        })
+    }
+
+    /// r = b - A x, rows in parallel.
+    pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
+        for_chunks(r, |base, rs| {
+            for (k, ri) in rs.iter_mut().enumerate() {
+                let i = base + k;
+                *ri = b[i] - self.row_times(i, x);
+            }
+        });
     }
 
     /// The largest |A_ij - A_ji| over stored entries, relative to the largest |A_ij| (0 for exact symmetry).
@@ -112,13 +139,62 @@ impl SymMatrix {
     }
 }
 
-/// Deterministic parallel dot product (fixed chunking, sequential sum of the chunk sums).
+/// sum_k val[k] x[col[k]], with four partial sums: a single running sum would make each entry wait for
+/// the previous multiply-add, and the mat-vec is the solver's inner loop. `V` is f64 for the matrix and
+/// f32 for the multigrid's copy of it.
+#[inline]
+pub(crate) fn sparse_dot<V: Copy + Into<f64>>(col: &[u32], val: &[V], x: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let mut cs = col.chunks_exact(4);
+    let mut vs = val.chunks_exact(4);
+    for (c4, v4) in (&mut cs).zip(&mut vs) {
+        for l in 0..4 {
+            acc[l] += v4[l].into() * x[c4[l] as usize];
+        }
+    }
+    let mut tail = 0.0;
+    for (c, v) in cs.remainder().iter().zip(vs.remainder()) {
+        tail += (*v).into() * x[*c as usize];
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// Like [`for_chunks`], returning the sum of what `f` returns per chunk, added in chunk order whatever the
+/// threads did: reductions are deterministic.
+#[inline]
+pub(crate) fn for_chunks_sum<T: Send>(
+    out: &mut [T],
+    f: impl Fn(usize, &mut [T]) -> f64 + Sync + Send,
+) -> f64 {
+    if out.len() < SEQUENTIAL_BELOW {
+        out.chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, o)| f(c * CHUNK, o))
+            .collect::<Vec<f64>>()
+            .iter()
+            .sum()
+    } else {
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, o)| f(c * CHUNK, o))
+            .collect::<Vec<f64>>()
+            .iter()
+            .sum()
+    }
+}
+
+/// Deterministic dot product (fixed chunking, the chunk sums added in order).
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let parts: Vec<f64> = a
-        .par_chunks(CHUNK)
-        .zip(b.par_chunks(CHUNK))
-        .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>())
-        .collect();
+    let chunk = |c: usize| -> f64 {
+        let r = c * CHUNK..((c + 1) * CHUNK).min(a.len());
+        a[r.clone()].iter().zip(&b[r]).map(|(p, q)| p * q).sum()
+    };
+    let chunks = a.len().div_ceil(CHUNK);
+    let parts: Vec<f64> = if a.len() < SEQUENTIAL_BELOW {
+        (0..chunks).map(chunk).collect()
+    } else {
+        (0..chunks).into_par_iter().map(chunk).collect()
+    };
     parts.iter().sum()
 }
 
@@ -131,9 +207,58 @@ pub struct SolveStats {
     pub converged: bool,
 }
 
+/// M^-1 of preconditioned CG: a symmetric positive-definite approximation of A^-1, applied as z = M^-1 r.
+pub trait Preconditioner: Sync {
+    fn apply(&self, r: &[f64], z: &mut [f64]);
+}
+
+/// Jacobi: M = diag(A).
+pub struct Jacobi {
+    inv_d: Vec<f64>,
+}
+
+impl Jacobi {
+    pub fn new(a: &SymMatrix) -> Jacobi {
+        Jacobi {
+            inv_d: inverse_diagonal(a),
+        }
+    }
+}
+
+impl Preconditioner for Jacobi {
+    fn apply(&self, r: &[f64], z: &mut [f64]) {
+        for_chunks(z, |base, zs| {
+            for (k, zk) in zs.iter_mut().enumerate() {
+                *zk = r[base + k] * self.inv_d[base + k];
+            }
+        });
+    }
+}
+
+/// 1 / A_ii (1 where a diagonal is not positive, which leaves such a row unscaled).
+pub(crate) fn inverse_diagonal(a: &SymMatrix) -> Vec<f64> {
+    a.diag
+        .par_iter()
+        .map(|&d| if d > 0.0 { 1.0 / d } else { 1.0 })
+        .collect()
+}
+
 /// Solves A x = b by Jacobi-preconditioned CG from the initial guess in `x`, until the relative residual
 /// falls to `tol` or `max_iter` iterations.
 pub fn pcg(a: &SymMatrix, b: &[f64], x: &mut [f64], tol: f64, max_iter: usize) -> SolveStats {
+    pcg_with(a, &Jacobi::new(a), b, x, tol, max_iter)
+}
+
+/// Solves A x = b by CG preconditioned with `m`, from the initial guess in `x`, until the relative residual
+/// ||b - A x|| / ||b|| falls to `tol` or `max_iter` iterations.
+pub fn pcg_with(
+    a: &SymMatrix,
+    m: &dyn Preconditioner,
+    b: &[f64],
+    x: &mut [f64],
+    tol: f64,
+    max_iter: usize,
+) -> SolveStats {
     let n = a.n();
     let bnorm = dot(b, b).sqrt();
     if n == 0 || bnorm == 0.0 {
@@ -144,21 +269,13 @@ pub fn pcg(a: &SymMatrix, b: &[f64], x: &mut [f64], tol: f64, max_iter: usize) -
             converged: true,
         };
     }
-    let inv_d: Vec<f64> = a
-        .diag
-        .par_iter()
-        .map(|&d| if d > 0.0 { 1.0 / d } else { 1.0 })
-        .collect();
     let mut r = vec![0.0; n];
     a.mul(x, &mut r);
     r.par_iter_mut()
         .zip(b.par_iter())
         .for_each(|(ri, bi)| *ri = bi - *ri);
-    let mut z: Vec<f64> = r
-        .par_iter()
-        .zip(inv_d.par_iter())
-        .map(|(a, b)| a * b)
-        .collect();
+    let mut z = vec![0.0; n];
+    m.apply(&r, &mut z);
     let mut p = z.clone();
     let mut q = vec![0.0; n];
     let mut rz = dot(&r, &z);
@@ -172,36 +289,34 @@ pub fn pcg(a: &SymMatrix, b: &[f64], x: &mut [f64], tol: f64, max_iter: usize) -
             break; // not positive definite along p: give up and report
         }
         let alpha = rz / pq;
-        // x += alpha p; r -= alpha q; z = M^-1 r; and the new r . z, r . r, in one pass.
-        let parts: Vec<(f64, f64)> = x
-            .par_chunks_mut(CHUNK)
-            .zip(r.par_chunks_mut(CHUNK))
-            .zip(z.par_chunks_mut(CHUNK))
-            .zip(
-                p.par_chunks(CHUNK)
-                    .zip(q.par_chunks(CHUNK))
-                    .zip(inv_d.par_chunks(CHUNK)),
-            )
-            .map(|(((xs, rs), zs), ((ps, qs), ds))| {
-                let (mut rz, mut rr) = (0.0, 0.0);
-                for k in 0..xs.len() {
-                    xs[k] += alpha * ps[k];
-                    rs[k] -= alpha * qs[k];
-                    zs[k] = rs[k] * ds[k];
-                    rz += rs[k] * zs[k];
-                    rr += rs[k] * rs[k];
-                }
-                (rz, rr)
-            })
-            .collect();
-        let rz_new: f64 = parts.iter().map(|v| v.0).sum();
-        rnorm = parts.iter().map(|v| v.1).sum::<f64>().sqrt();
+        // x += alpha p; then r -= alpha q and the new r . r in one pass.
+        for_chunks(x, |base, xs| {
+            for (k, xk) in xs.iter_mut().enumerate() {
+                *xk += alpha * p[base + k];
+            }
+        });
+        let rr = for_chunks_sum(&mut r, |base, rs| {
+            let mut acc = 0.0;
+            for (k, rk) in rs.iter_mut().enumerate() {
+                *rk -= alpha * q[base + k];
+                acc += *rk * *rk;
+            }
+            acc
+        });
+        rnorm = rr.sqrt();
+        it += 1;
+        if rnorm <= target {
+            break;
+        }
+        m.apply(&r, &mut z);
+        let rz_new = dot(&r, &z);
         let beta = rz_new / rz;
         rz = rz_new;
-        p.par_iter_mut()
-            .zip(z.par_iter())
-            .for_each(|(pi, zi)| *pi = zi + beta * *pi);
-        it += 1;
+        for_chunks(&mut p, |base, ps| {
+            for (k, pk) in ps.iter_mut().enumerate() {
+                *pk = z[base + k] + beta * *pk;
+            }
+        });
     }
     SolveStats {
         iterations: it,

@@ -1,0 +1,513 @@
+//! An aggregation multigrid on the cell grid, the preconditioner of CG for the pressure system.
+//!
+//! The unknowns are grouped by the cells of a grid of side `cell_over_spacing` D (at 2 D a cell holds
+//! 2 x 2 x 2 particles of the lattice in 3D, 2 x 2 in 2D), and each coarser level merges 2 x 2 x 2 cells of
+//! the level below. The coarse matrices are the Galerkin products P^T A P of the piecewise-constant
+//! prolongation P of these aggregates, so they stay symmetric positive definite and need nothing of the
+//! method's geometry: the same code serves 2D (where the y index of every cell is the same) and 3D. One
+//! application of M^-1 is a V-cycle: damped-Jacobi smoothing, the same number of sweeps before and after
+//! the coarse correction (so that the cycle is a symmetric operator, as CG needs), and a dense Cholesky
+//! solve on the coarsest level.
+//!
+//! The wide stencil of the method (r_e = 3.1 D, about 94 neighbours per row in 3D) makes the coarse
+//! matrices almost as dense per row as the fine one, but each level has an eighth of the rows, so a
+//! V-cycle costs little more than its fine-level sweeps.
+
+use super::{for_chunks, inverse_diagonal, sparse_dot, Preconditioner, SymMatrix};
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// Settings of the multigrid preconditioner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MultigridOptions {
+    /// Side of the finest aggregation cell, in units of D.
+    pub cell_over_spacing: f64,
+    /// Damped-Jacobi sweeps before and after each coarse correction.
+    pub sweeps: usize,
+    /// Damping weight omega of the Jacobi sweeps. The sweep converges for omega < 2 / lambda_max(D^-1 A);
+    /// the pressure matrices of the method have lambda_max of 1.42 (X4 dam break) to 1.50 (2D, D = 10 mm),
+    /// so omega = 1 damps every mode above the coarse level's reach by at least half
+    /// (`examples/bench_solver.rs` prints lambda_max and the iterations for other weights).
+    pub jacobi_weight: f64,
+    /// Coarsening stops once a level has at most this many unknowns; that level is solved by Cholesky.
+    pub coarsest_size: usize,
+    /// The coarse correction is added times this factor. Piecewise-constant prolongation underestimates
+    /// smooth errors (an aggregate's value is flat where the error slopes), and a factor above 1 makes up
+    /// part of it (Vanek, Mandel & Brezina 1996; Notay 2010).
+    pub coarse_scale: f64,
+}
+
+impl Default for MultigridOptions {
+    fn default() -> Self {
+        MultigridOptions {
+            cell_over_spacing: 2.0,
+            sweeps: 1,
+            jacobi_weight: 1.0,
+            coarsest_size: 100,
+            coarse_scale: 1.6,
+        }
+    }
+}
+
+/// The aggregates of one level: fine node -> coarse node, and each coarse node's fine members.
+struct Transfer {
+    agg: Vec<u32>,
+    start: Vec<usize>,
+    members: Vec<u32>,
+}
+
+impl Transfer {
+    fn coarse_len(&self) -> usize {
+        self.start.len() - 1
+    }
+
+    /// Groups nodes by key, coarse nodes in the order of their first member (which keeps the
+    /// space-filling-curve order of the particles), and returns the coarse nodes' keys.
+    fn by_key(keys: &[[i32; 3]]) -> (Transfer, Vec<[i32; 3]>) {
+        let mut index: HashMap<[i32; 3], u32> = HashMap::with_capacity(keys.len() / 4 + 1);
+        let mut coarse_keys = Vec::new();
+        let agg: Vec<u32> = keys
+            .iter()
+            .map(|k| {
+                *index.entry(*k).or_insert_with(|| {
+                    coarse_keys.push(*k);
+                    (coarse_keys.len() - 1) as u32
+                })
+            })
+            .collect();
+        let nc = coarse_keys.len();
+        let mut start = vec![0usize; nc + 1];
+        for &c in &agg {
+            start[c as usize + 1] += 1;
+        }
+        for c in 0..nc {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut members = vec![0u32; agg.len()];
+        for (i, &c) in agg.iter().enumerate() {
+            members[fill[c as usize]] = i as u32;
+            fill[c as usize] += 1;
+        }
+        (
+            Transfer {
+                agg,
+                start,
+                members,
+            },
+            coarse_keys,
+        )
+    }
+
+    /// rc = P^T r: the sum over each aggregate.
+    fn restrict(&self, r: &[f64], rc: &mut [f64]) {
+        for_chunks(rc, |base, out| {
+            for (k, v) in out.iter_mut().enumerate() {
+                let cc = base + k;
+                *v = self.members[self.start[cc]..self.start[cc + 1]]
+                    .iter()
+                    .map(|&i| r[i as usize])
+                    .sum();
+            }
+        });
+    }
+
+    /// z += P zc.
+    fn prolong_add(&self, zc: &[f64], z: &mut [f64]) {
+        for_chunks(z, |base, zs| {
+            for (zi, &c) in zs.iter_mut().zip(&self.agg[base..]) {
+                *zi += zc[c as usize];
+            }
+        });
+    }
+
+    /// The Galerkin coarse matrix P^T A P: entry (I, J) sums A_ij over i in I, j in J. Coarse rows are
+    /// built in blocks (one set of buffers per block, not per row) and joined in order.
+    fn galerkin(&self, a: &SymMatrix) -> SymMatrix {
+        const BLOCK: usize = 64;
+        let nc = self.coarse_len();
+        // Per block: diagonals, row ends (relative to the block), columns, values.
+        type Block = (Vec<f64>, Vec<usize>, Vec<u32>, Vec<f64>);
+        let blocks: Vec<Block> = (0..nc.div_ceil(BLOCK))
+            .into_par_iter()
+            .map_init(
+                || vec![u32::MAX; nc],
+                |slot, b| {
+                    let rows = b * BLOCK..((b + 1) * BLOCK).min(nc);
+                    let mut diag = Vec::with_capacity(rows.len());
+                    let mut ends = Vec::with_capacity(rows.len());
+                    let (mut cols, mut vals) = (Vec::new(), Vec::new());
+                    for ci in rows {
+                        let first = cols.len();
+                        let mut d = 0.0;
+                        for &i in &self.members[self.start[ci]..self.start[ci + 1]] {
+                            let i = i as usize;
+                            d += a.diag[i];
+                            for e in a.start[i]..a.end[i] {
+                                let cj = self.agg[a.col[e] as usize];
+                                let s = &mut slot[cj as usize];
+                                if cj as usize == ci {
+                                    d += a.val[e];
+                                } else if *s == u32::MAX {
+                                    *s = cols.len() as u32;
+                                    cols.push(cj);
+                                    vals.push(a.val[e]);
+                                } else {
+                                    vals[*s as usize] += a.val[e];
+                                }
+                            }
+                        }
+                        for &c in &cols[first..] {
+                            slot[c as usize] = u32::MAX;
+                        }
+                        diag.push(d);
+                        ends.push(cols.len());
+                    }
+                    (diag, ends, cols, vals)
+                },
+            )
+            .collect();
+        let mut offsets = Vec::with_capacity(nc + 1);
+        offsets.push(0);
+        let (mut diag, mut col, mut val) = (Vec::with_capacity(nc), Vec::new(), Vec::new());
+        for (d, ends, c, v) in blocks {
+            let base = col.len();
+            diag.extend(d);
+            offsets.extend(ends.iter().map(|e| base + e));
+            col.extend(c);
+            val.extend(v);
+        }
+        SymMatrix::from_csr(diag, offsets, col, val)
+    }
+}
+
+/// The fine matrix with single-precision off-diagonal values, for the smoother and the residual inside the
+/// V-cycle: the mat-vec is bound by memory traffic, and fewer bytes per entry make it faster. CG itself
+/// keeps the double-precision matrix, so the solution is that of the assembled system to the solver's
+/// tolerance; a preconditioner only has to be symmetric and close to A^-1 (each value is rounded the same
+/// way in both triangles, so the copy stays exactly symmetric). The values are the matrix's own `val32`
+/// when its assembly filled them, else converted here.
+struct SingleMatrix<'a> {
+    a: &'a SymMatrix,
+    val: std::borrow::Cow<'a, [f32]>,
+}
+
+impl<'a> SingleMatrix<'a> {
+    fn new(a: &'a SymMatrix) -> SingleMatrix<'a> {
+        let val = if a.val32.len() == a.val.len() {
+            std::borrow::Cow::Borrowed(&a.val32[..])
+        } else {
+            std::borrow::Cow::Owned(a.val.par_iter().map(|&v| v as f32).collect())
+        };
+        SingleMatrix { a, val }
+    }
+
+    fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
+        let a = self.a;
+        for_chunks(r, |base, rs| {
+            for (k, ri) in rs.iter_mut().enumerate() {
+                let i = base + k;
+                let (s, e) = (a.start[i], a.end[i]);
+                *ri = b[i] - a.diag[i] * x[i] - sparse_dot(&a.col[s..e], &self.val[s..e], x);
+            }
+        });
+    }
+}
+
+/// The multigrid hierarchy of one pressure matrix.
+pub struct Multigrid<'a> {
+    fine: &'a SymMatrix,
+    /// `fine` in single precision (see [`SingleMatrix`]).
+    fine_single: SingleMatrix<'a>,
+    /// A_1 .. A_L (A_0 is `fine`).
+    coarse: Vec<SymMatrix>,
+    /// 1 / diag of A_0 .. A_L.
+    inv_d: Vec<Vec<f64>>,
+    /// transfer[l] maps level l to level l + 1.
+    transfer: Vec<Transfer>,
+    /// Cholesky factor of the coarsest matrix (None if coarsening stopped above `coarsest_size` or the
+    /// factorisation failed: that level is then only smoothed).
+    coarsest: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
+    opts: MultigridOptions,
+}
+
+/// Coarsening that merges fewer than this share of the nodes has stalled.
+const MIN_REDUCTION: f64 = 0.75;
+const MAX_LEVELS: usize = 12;
+
+impl<'a> Multigrid<'a> {
+    /// The hierarchy for `a`, whose unknown u sits at `positions[u]`; `spacing` is D.
+    pub fn new(
+        a: &'a SymMatrix,
+        positions: &[[f64; 3]],
+        spacing: f64,
+        opts: MultigridOptions,
+    ) -> Multigrid<'a> {
+        assert_eq!(positions.len(), a.n(), "one position per unknown");
+        let h = opts.cell_over_spacing * spacing;
+        let mut keys: Vec<[i32; 3]> = positions
+            .par_iter()
+            .map(|x| {
+                [
+                    (x[0] / h).floor() as i32,
+                    (x[1] / h).floor() as i32,
+                    (x[2] / h).floor() as i32,
+                ]
+            })
+            .collect();
+        let mut coarse: Vec<SymMatrix> = Vec::new();
+        let mut transfer = Vec::new();
+        let mut inv_d = vec![inverse_diagonal(a)];
+        loop {
+            let level = coarse.last().unwrap_or(a);
+            let n = level.n();
+            if n <= opts.coarsest_size || coarse.len() + 1 >= MAX_LEVELS {
+                break;
+            }
+            let (t, ckeys) = Transfer::by_key(&keys);
+            if t.coarse_len() as f64 > MIN_REDUCTION * n as f64 {
+                break;
+            }
+            let ac = t.galerkin(level);
+            inv_d.push(inverse_diagonal(&ac));
+            coarse.push(ac);
+            transfer.push(t);
+            keys = ckeys
+                .iter()
+                .map(|k| [k[0] >> 1, k[1] >> 1, k[2] >> 1])
+                .collect();
+        }
+        let last = coarse.last().unwrap_or(a);
+        let coarsest = if last.n() <= opts.coarsest_size.max(1) {
+            let n = last.n();
+            let mut m = nalgebra::DMatrix::<f64>::zeros(n, n);
+            for i in 0..n {
+                m[(i, i)] = last.diag[i];
+                for e in last.start[i]..last.end[i] {
+                    m[(i, last.col[e] as usize)] += last.val[e];
+                }
+            }
+            m.cholesky()
+        } else {
+            None
+        };
+        let fine_single = SingleMatrix::new(a);
+        Multigrid {
+            fine: a,
+            fine_single,
+            coarse,
+            inv_d,
+            transfer,
+            coarsest,
+            opts,
+        }
+    }
+
+    /// Number of levels, the finest included.
+    pub fn levels(&self) -> usize {
+        self.coarse.len() + 1
+    }
+
+    /// Unknowns per level, finest first.
+    pub fn sizes(&self) -> Vec<usize> {
+        std::iter::once(self.fine.n())
+            .chain(self.coarse.iter().map(SymMatrix::n))
+            .collect()
+    }
+
+    /// Stored entries of all levels over those of the finest (the operator complexity).
+    pub fn operator_complexity(&self) -> f64 {
+        let nnz = |m: &SymMatrix| -> usize {
+            m.n() + (0..m.n()).map(|i| m.end[i] - m.start[i]).sum::<usize>()
+        };
+        let fine = nnz(self.fine) as f64;
+        (fine + self.coarse.iter().map(nnz).sum::<usize>() as f64) / fine
+    }
+
+    /// r = b - A x on `level` (the finest in single precision).
+    fn residual(&self, level: usize, b: &[f64], x: &[f64], r: &mut [f64]) {
+        if level == 0 {
+            self.fine_single.residual(b, x, r)
+        } else {
+            self.coarse[level - 1].residual(b, x, r)
+        }
+    }
+
+    /// z += omega D^-1 (r - A z) on `level`, with `tmp` as workspace.
+    fn sweep(&self, level: usize, r: &[f64], z: &mut [f64], tmp: &mut [f64]) {
+        self.residual(level, r, z, tmp);
+        let (w, d) = (self.opts.jacobi_weight, &self.inv_d[level]);
+        let tmp = &*tmp;
+        for_chunks(z, |base, zs| {
+            for (k, zk) in zs.iter_mut().enumerate() {
+                *zk += w * d[base + k] * tmp[base + k];
+            }
+        });
+    }
+
+    /// z = omega D^-1 r: the first sweep from z = 0.
+    fn first_sweep(&self, level: usize, r: &[f64], z: &mut [f64]) {
+        let (w, d) = (self.opts.jacobi_weight, &self.inv_d[level]);
+        for_chunks(z, |base, zs| {
+            for (k, zk) in zs.iter_mut().enumerate() {
+                *zk = w * d[base + k] * r[base + k];
+            }
+        });
+    }
+
+    /// z = V-cycle(r) on `level`.
+    fn cycle(&self, level: usize, r: &[f64], z: &mut [f64]) {
+        let n = r.len();
+        let nu = self.opts.sweeps.max(1);
+        let mut tmp = vec![0.0; n];
+        if level == self.coarse.len() {
+            if let Some(ch) = &self.coarsest {
+                let x = ch.solve(&nalgebra::DVector::from_column_slice(r));
+                z.copy_from_slice(x.as_slice());
+            } else {
+                self.first_sweep(level, r, z);
+                for _ in 1..2 * nu {
+                    self.sweep(level, r, z, &mut tmp);
+                }
+            }
+            return;
+        }
+        self.first_sweep(level, r, z);
+        for _ in 1..nu {
+            self.sweep(level, r, z, &mut tmp);
+        }
+        self.residual(level, r, z, &mut tmp);
+        let t = &self.transfer[level];
+        let nc = t.coarse_len();
+        let mut rc = vec![0.0; nc];
+        t.restrict(&tmp, &mut rc);
+        let mut zc = vec![0.0; nc];
+        self.cycle(level + 1, &rc, &mut zc);
+        if self.opts.coarse_scale != 1.0 {
+            zc.iter_mut().for_each(|v| *v *= self.opts.coarse_scale);
+        }
+        t.prolong_add(&zc, z);
+        for _ in 0..nu {
+            self.sweep(level, r, z, &mut tmp);
+        }
+    }
+}
+
+impl Preconditioner for Multigrid<'_> {
+    fn apply(&self, r: &[f64], z: &mut [f64]) {
+        self.cycle(0, r, z);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{pcg, pcg_with};
+    use super::*;
+
+    /// The 7-point Laplacian of an m x m x m grid with a Dirichlet row at the top layer (like a free
+    /// surface), and the grid positions (spacing 1).
+    fn poisson(m: usize) -> (SymMatrix, Vec<[f64; 3]>) {
+        let idx = |i: usize, j: usize, k: usize| (i * m + j) * m + k;
+        let n = m * m * m;
+        let (mut diag, mut offsets, mut col, mut val) =
+            (vec![0.0; n], vec![0], Vec::new(), Vec::new());
+        let mut pos = vec![[0.0; 3]; n];
+        for i in 0..m {
+            for j in 0..m {
+                for k in 0..m {
+                    let u = idx(i, j, k);
+                    pos[u] = [i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5];
+                    let mut d = if k == m - 1 { 2.0 } else { 0.0 };
+                    for (di, dj, dk) in [
+                        (-1i64, 0i64, 0i64),
+                        (1, 0, 0),
+                        (0, -1, 0),
+                        (0, 1, 0),
+                        (0, 0, -1),
+                        (0, 0, 1),
+                    ] {
+                        let (a, b, c) = (i as i64 + di, j as i64 + dj, k as i64 + dk);
+                        let inside = |v: i64| v >= 0 && (v as usize) < m;
+                        if inside(a) && inside(b) && inside(c) {
+                            col.push(idx(a as usize, b as usize, c as usize) as u32);
+                            val.push(-1.0);
+                            d += 1.0;
+                        }
+                    }
+                    diag[u] = d;
+                    offsets.push(col.len());
+                }
+            }
+        }
+        (SymMatrix::from_csr(diag, offsets, col, val), pos)
+    }
+
+    #[test]
+    fn galerkin_coarse_matrix_is_p_transpose_a_p() {
+        let (a, pos) = poisson(6);
+        let mg = Multigrid::new(
+            &a,
+            &pos,
+            1.0,
+            MultigridOptions {
+                coarsest_size: 1,
+                ..Default::default()
+            },
+        );
+        assert!(mg.levels() >= 3, "levels {:?}", mg.sizes());
+        // 216 unknowns in cells of 2 x 2 x 2: 27 aggregates.
+        assert_eq!(mg.sizes()[1], 27);
+        let t = &mg.transfer[0];
+        let dense = a.to_sprs().to_dense();
+        let coarse = mg.coarse[0].to_sprs().to_dense();
+        for ci in 0..27 {
+            for cj in 0..27 {
+                let mut want = 0.0;
+                for &i in &t.members[t.start[ci]..t.start[ci + 1]] {
+                    for &j in &t.members[t.start[cj]..t.start[cj + 1]] {
+                        want += dense[[i as usize, j as usize]];
+                    }
+                }
+                assert!(
+                    (coarse[[ci, cj]] - want).abs() < 1e-12,
+                    "entry ({ci}, {cj}): {} against {want}",
+                    coarse[[ci, cj]]
+                );
+            }
+        }
+        assert_eq!(mg.coarse[0].asymmetry(), 0.0);
+    }
+
+    #[test]
+    fn multigrid_cg_solves_like_jacobi_cg_in_far_fewer_iterations() {
+        let (a, pos) = poisson(24);
+        let n = a.n();
+        let b: Vec<f64> = (0..n).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
+        let mut x_j = vec![0.0; n];
+        let sj = pcg(&a, &b, &mut x_j, 1e-10, 5000);
+        // The 7-point stencil's D^-1 A has eigenvalues up to almost 2, so Jacobi needs omega = 2/3 here (the
+        // method's wide stencil has lambda_max near 1.5, hence the default of 1).
+        let opts = MultigridOptions {
+            jacobi_weight: 2.0 / 3.0,
+            coarse_scale: 1.0,
+            ..Default::default()
+        };
+        let mg = Multigrid::new(&a, &pos, 1.0, opts);
+        let mut x_m = vec![0.0; n];
+        let sm = pcg_with(&a, &mg, &b, &mut x_m, 1e-10, 5000);
+        assert!(sj.converged && sm.converged, "{sj:?} {sm:?}");
+        let err = (0..n).map(|i| (x_j[i] - x_m[i]).abs()).fold(0.0, f64::max);
+        let scale = x_j.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(
+            err < 1e-7 * scale,
+            "solutions differ by {err} (scale {scale})"
+        );
+        // Jacobi-CG needs O(m) iterations on this grid; the V-cycle a few, independent of m.
+        assert!(
+            3 * sm.iterations < sj.iterations,
+            "multigrid {} against Jacobi {} iterations",
+            sm.iterations,
+            sj.iterations
+        );
+    }
+}
