@@ -10,7 +10,7 @@
 use fvp::case::{Case, PreconditionerKind};
 use fvp::scene::Scene;
 use fvp::sim::{Params, PressureSystem, Simulation};
-use fvp::solver::multigrid::{Multigrid, MultigridOptions};
+use fvp::solver::multigrid::{Hierarchy, Multigrid, MultigridOptions};
 use fvp::solver::{pcg, pcg_with, SymMatrix};
 use std::io::{Read, Write};
 use std::time::Instant;
@@ -184,7 +184,8 @@ fn main() -> anyhow::Result<()> {
             let (st, setup, info) = match opts {
                 None => (pcg(a, &s.rhs, &mut x, tol, 5000), 0.0, String::new()),
                 Some(o) => {
-                    let mg = Multigrid::new(a, &s.positions, d, *o);
+                    let h = Hierarchy::new(a, &s.positions, d, o);
+                    let mg = Multigrid::new(a, &h, *o);
                     let setup = t0.elapsed().as_secs_f64();
                     let info = format!(
                         " levels {:?} complexity {:.2}",

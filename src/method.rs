@@ -22,6 +22,97 @@ pub struct Geometry {
     /// The reference constant alpha of eq. 7, computed once on the cubic lattice.
     pub alpha: f64,
     pub angle: AngleFunction,
+    /// dS(r) of eq. 7 as piecewise polynomials (see [`SurfaceAreaTable`]).
+    table: SurfaceAreaTable,
+}
+
+/// Segments and polynomial degree + 1 of [`SurfaceAreaTable`].
+const SEGMENTS: usize = 128;
+const TERMS: usize = 8;
+
+/// dS(r) of eq. 7 on [1.5 R, r_e) as 128 polynomials of degree 7, interpolating the exact law at the
+/// Chebyshev points of each segment. The law costs an arcsin per pair, and the pair geometry is
+/// computed for every pair of every step; the table costs a few multiply-adds and reproduces the law to
+/// about 1e-15 of its largest value (tested). Closer than 1.5 R the arcsin's derivative grows without
+/// bound at r = R (the cone angle reaches 90 degrees), so there the law is evaluated directly.
+#[derive(Clone, Copy)]
+struct SurfaceAreaTable {
+    r0: f64,
+    inv_h: f64,
+    coef: [[f64; TERMS]; SEGMENTS],
+}
+
+impl std::fmt::Debug for SurfaceAreaTable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "SurfaceAreaTable {{ r0: {}, segments: {SEGMENTS} }}",
+            self.r0
+        )
+    }
+}
+
+impl SurfaceAreaTable {
+    fn new(r0: f64, re: f64, law: impl Fn(f64) -> f64) -> SurfaceAreaTable {
+        let h = (re - r0) / SEGMENTS as f64;
+        let mut coef = [[0.0; TERMS]; SEGMENTS];
+        let n = TERMS as f64;
+        for (s, c) in coef.iter_mut().enumerate() {
+            let (mid, half) = (r0 + (s as f64 + 0.5) * h, 0.5 * h);
+            let theta: Vec<f64> = (0..TERMS).map(|k| PI * (k as f64 + 0.5) / n).collect();
+            let values: Vec<f64> = theta.iter().map(|t| law(mid + half * t.cos())).collect();
+            for (j, cj) in c.iter_mut().enumerate() {
+                let sum: f64 = theta
+                    .iter()
+                    .zip(&values)
+                    .map(|(t, v)| v * (j as f64 * t).cos())
+                    .sum();
+                *cj = if j == 0 { sum / n } else { 2.0 * sum / n };
+            }
+            // To the power basis in t, sum_k c_k T_k(t) = sum_k m_k t^k (T_{k+1} = 2 t T_k - T_{k-1}),
+            // for Estrin's scheme in `eval`.
+            let (mut t_prev, mut t_cur) = ([0.0; TERMS], [0.0; TERMS]);
+            t_prev[0] = 1.0;
+            t_cur[1] = 1.0;
+            let mut m = [0.0; TERMS];
+            m[0] = c[0];
+            for k in 0..TERMS {
+                m[k] += c[1] * t_cur[k];
+            }
+            for &ck in &c[2..] {
+                let mut t_next = [0.0; TERMS];
+                for k in 0..TERMS {
+                    t_next[k] = -t_prev[k] + if k > 0 { 2.0 * t_cur[k - 1] } else { 0.0 };
+                }
+                for k in 0..TERMS {
+                    m[k] += ck * t_next[k];
+                }
+                t_prev = t_cur;
+                t_cur = t_next;
+            }
+            *c = m;
+        }
+        SurfaceAreaTable {
+            r0,
+            inv_h: 1.0 / h,
+            coef,
+        }
+    }
+
+    /// The law at r in [r0, r_e): the segment's polynomial by Estrin's scheme, whose independent
+    /// multiply-adds overlap (Horner's or Clenshaw's would chain eight of them per pair).
+    #[inline]
+    fn eval(&self, r: f64) -> f64 {
+        let u = (r - self.r0) * self.inv_h;
+        let s = (u as usize).min(SEGMENTS - 1);
+        let t = 2.0 * (u - s as f64) - 1.0;
+        let c = &self.coef[s];
+        let t2 = t * t;
+        let t4 = t2 * t2;
+        let lo = (c[0] + c[1] * t) + t2 * (c[2] + c[3] * t);
+        let hi = (c[4] + c[5] * t) + t2 * (c[6] + c[7] * t);
+        (lo + t4 * hi).max(0.0)
+    }
 }
 
 impl Geometry {
@@ -37,7 +128,7 @@ impl Geometry {
                 (r, 2.0 * PI * r, d * d)
             }
         };
-        Geometry {
+        let mut g = Geometry {
             dim,
             spacing: d,
             re: re_over_d * d,
@@ -46,7 +137,17 @@ impl Geometry {
             volume,
             alpha: reference_alpha(dim, re_over_d, angle),
             angle,
+            table: SurfaceAreaTable {
+                r0: f64::INFINITY,
+                inv_h: 0.0,
+                coef: [[0.0; TERMS]; SEGMENTS],
+            },
+        };
+        let r0 = 1.5 * radius;
+        if r0 < g.re {
+            g.table = SurfaceAreaTable::new(r0, g.re, |r| g.surface_area_exact(r));
         }
+        g
     }
 
     /// w_ij = (r_e - r) / (r_e - D): 1 at r = D, 0 at r = r_e (eq. 7).
@@ -61,9 +162,22 @@ impl Geometry {
         half_angle(self.angle, self.radius / r)
     }
 
-    /// dS_ij of eq. 7: 4 alpha R^2 w beta^2 in 3D, 2 alpha R w beta in 2D; 0 at and beyond r_e.
+    /// dS_ij of eq. 7: 4 alpha R^2 w beta^2 in 3D, 2 alpha R w beta in 2D; 0 at and beyond r_e. From the
+    /// table beyond 1.5 R (equal to [`Geometry::surface_area_exact`] to about 1e-15 of its largest value).
     #[inline]
     pub fn surface_area(&self, r: f64) -> f64 {
+        if r >= self.re {
+            0.0
+        } else if r >= self.table.r0 {
+            self.table.eval(r)
+        } else {
+            self.surface_area_exact(r)
+        }
+    }
+
+    /// dS_ij of eq. 7 evaluated from its formula.
+    #[inline]
+    pub fn surface_area_exact(&self, r: f64) -> f64 {
         if r >= self.re {
             return 0.0;
         }
@@ -75,12 +189,13 @@ impl Geometry {
         }
     }
 
-    /// kappa_ij of the Laplacian (METHOD.md section 3): 1/r (eq. 6) or 2R/r^2 (consistent with D o G).
+    /// kappa_ij of the Laplacian (METHOD.md section 3): 1/r (eq. 6) or 2R/r^2 (consistent with D o G), from
+    /// the pair's stored 1/r (no division in the assembly's inner loop).
     #[inline]
-    pub fn kappa(&self, form: LaplacianForm, r: f64) -> f64 {
+    pub fn kappa(&self, form: LaplacianForm, inv_r: f64) -> f64 {
         match form {
-            LaplacianForm::Paper => 1.0 / r,
-            LaplacianForm::Corrected => 2.0 * self.radius / (r * r),
+            LaplacianForm::Paper => inv_r,
+            LaplacianForm::Corrected => 2.0 * self.radius * inv_r * inv_r,
         }
     }
 
@@ -291,7 +406,7 @@ pub fn laplacian(
 ) -> f64 {
     let mut s = 0.0;
     for q in pairs {
-        s += g.kappa(form, q.r()) * (p[q.j as usize] - pi) * q.ds;
+        s += g.kappa(form, q.inv_r) * (p[q.j as usize] - pi) * q.ds;
     }
     if fluid {
         s -= pi * free_surface_term(g, coverage(pairs));
@@ -406,6 +521,29 @@ mod tests {
                 (corrected - 1.0).abs() < 1e-9,
                 "{dim:?}: corrected ratio {corrected}"
             );
+        }
+    }
+
+    #[test]
+    fn surface_area_table_reproduces_the_law() {
+        for dim in [Dimension::Two, Dimension::Three] {
+            for angle in [
+                AngleFunction::Arcsin,
+                AngleFunction::Arctan,
+                AngleFunction::Ratio,
+            ] {
+                let g = Geometry::new(dim, 0.02, 3.1, angle);
+                let top = g.surface_area_exact(0.3 * g.spacing);
+                let mut worst: f64 = 0.0;
+                for k in 0..20_000 {
+                    let r = 0.3 * g.spacing + (g.re - 0.3 * g.spacing) * k as f64 / 20_000.0;
+                    worst = worst.max((g.surface_area(r) - g.surface_area_exact(r)).abs());
+                }
+                assert!(
+                    worst <= 1e-13 * top,
+                    "{dim:?} {angle:?}: table error {worst:e} of a largest value {top:e}"
+                );
+            }
         }
     }
 

@@ -10,7 +10,7 @@ use crate::case::{
 use crate::method::{self, Geometry, Pair};
 use crate::neighbours::{split_ranges, split_rows, NeighbourSearch};
 use crate::scene::{Kind, Scene};
-use crate::solver::multigrid::{Multigrid, MultigridOptions};
+use crate::solver::multigrid::{Hierarchy, Multigrid, MultigridOptions};
 use crate::solver::{self, SolveStats, SymMatrix};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
@@ -182,9 +182,26 @@ pub struct Simulation {
     matrix: SymMatrix,
     /// Pressure of the step before the last, by particle id (NaN where unknown), for the warm start.
     previous_pressure: Vec<f64>,
+    /// The multigrid's coarse levels and when they were built.
+    hierarchy: Option<CachedHierarchy>,
     /// Keep a copy of each step's pressure system in `last_system` (for solver benchmarks).
     pub record_system: bool,
     pub last_system: Option<PressureSystem>,
+}
+
+/// Coarse levels kept between steps, with the identity of the unknowns they were built for (list rebuilds
+/// so far, a hash of the unknown rows) and the step they were built at.
+struct CachedHierarchy {
+    h: Hierarchy,
+    key: (u64, u64),
+    built: u64,
+}
+
+/// FNV-1a hash of a list of indices.
+fn fnv(v: &[u32]) -> u64 {
+    v.iter().fold(0xcbf2_9ce4_8422_2325, |h, &x| {
+        (h ^ x as u64).wrapping_mul(0x100_0000_01b3)
+    })
 }
 
 /// One step's pressure system as the solver saw it.
@@ -213,6 +230,7 @@ impl Simulation {
             speed_limit,
             matrix: SymMatrix::default(),
             previous_pressure: Vec::new(),
+            hierarchy: None,
             record_system: false,
             last_system: None,
             params,
@@ -434,7 +452,7 @@ impl Simulation {
                         if ju == NONE {
                             continue; // inactive wall: no flux (Neumann), METHOD.md section 7
                         }
-                        let w = g.kappa(form, q.r()) * q.ds;
+                        let w = g.kappa(form, q.inv_r) * q.ds;
                         cs[k] = ju;
                         vs[k] = -w;
                         if let Some(v) = v32.get_mut(k) {
@@ -521,11 +539,28 @@ impl Simulation {
                 self.params.solver.max_iterations,
             );
             if self.params.solver.preconditioner == PreconditionerKind::Multigrid && !near_closed {
-                let at: Vec<[f64; 3]> = unknown_rows
-                    .iter()
-                    .map(|&r| pos[rows[r as usize] as usize])
-                    .collect();
-                let mg = Multigrid::new(&a, &at, g.spacing, self.params.multigrid);
+                // The coarse levels are kept while the unknowns are the same particles in the same
+                // order (no list rebuild, the same active walls), for up to `reuse_steps` steps.
+                let key = (self.search.rebuilds, fnv(&unknown_rows));
+                let fresh = match &self.hierarchy {
+                    Some(c) => {
+                        c.key != key || self.steps - c.built >= self.params.multigrid.reuse_steps
+                    }
+                    None => true,
+                };
+                if fresh {
+                    let at: Vec<[f64; 3]> = unknown_rows
+                        .iter()
+                        .map(|&r| pos[rows[r as usize] as usize])
+                        .collect();
+                    self.hierarchy = Some(CachedHierarchy {
+                        h: Hierarchy::new(&a, &at, g.spacing, &self.params.multigrid),
+                        key,
+                        built: self.steps,
+                    });
+                }
+                let h = &self.hierarchy.as_ref().expect("built above").h;
+                let mg = Multigrid::new(&a, h, self.params.multigrid);
                 solver::pcg_with(&a, &mg, &rhs, &mut x, tol, max_iter)
             } else {
                 solver::pcg(&a, &rhs, &mut x, tol, max_iter)
@@ -939,12 +974,9 @@ z_m = [0.0, 0.2]
                     at[u as usize] = sim.scene.particles.pos[i];
                 }
             }
-            let mg = Multigrid::new(
-                a,
-                &at,
-                case.particles.spacing_m,
-                MultigridOptions::default(),
-            );
+            let opts = MultigridOptions::default();
+            let h = Hierarchy::new(a, &at, case.particles.spacing_m, &opts);
+            let mg = Multigrid::new(a, &h, opts);
             let mut xm = vec![0.0; n];
             let sm = solver::pcg_with(a, &mg, &b, &mut xm, 1e-12, 10_000);
             assert!(

@@ -35,6 +35,9 @@ pub struct MultigridOptions {
     /// smooth errors (an aggregate's value is flat where the error slopes), and a factor above 1 makes up
     /// part of it (Vanek, Mandel & Brezina 1996; Notay 2010).
     pub coarse_scale: f64,
+    /// The time loop keeps the coarse levels for up to this many steps while the unknowns stay the same
+    /// particles in the same order (1: rebuilt every step). See [`Hierarchy`].
+    pub reuse_steps: u64,
 }
 
 impl Default for MultigridOptions {
@@ -45,6 +48,7 @@ impl Default for MultigridOptions {
             jacobi_weight: 1.0,
             coarsest_size: 100,
             coarse_scale: 1.6,
+            reuse_steps: 10,
         }
     }
 }
@@ -214,35 +218,37 @@ impl<'a> SingleMatrix<'a> {
     }
 }
 
-/// The multigrid hierarchy of one pressure matrix.
-pub struct Multigrid<'a> {
-    fine: &'a SymMatrix,
-    /// `fine` in single precision (see [`SingleMatrix`]).
-    fine_single: SingleMatrix<'a>,
-    /// A_1 .. A_L (A_0 is `fine`).
+/// The coarse levels of the multigrid: the aggregates, the Galerkin matrices and the coarsest level's
+/// Cholesky factor. They depend on the fine matrix only through the Galerkin products, so a hierarchy built
+/// from one step's matrix, with the smoother on the current fine matrix, is still a symmetric
+/// positive-definite preconditioner for the next steps' matrices as long as the unknowns are the same
+/// particles in the same order: the solution is unchanged, CG only needs a few more iterations as the
+/// particles move (`MultigridOptions::reuse_steps`).
+pub struct Hierarchy {
+    fine_len: usize,
+    /// A_1 .. A_L.
     coarse: Vec<SymMatrix>,
-    /// 1 / diag of A_0 .. A_L.
+    /// 1 / diag of A_1 .. A_L.
     inv_d: Vec<Vec<f64>>,
     /// transfer[l] maps level l to level l + 1.
     transfer: Vec<Transfer>,
     /// Cholesky factor of the coarsest matrix (None if coarsening stopped above `coarsest_size` or the
     /// factorisation failed: that level is then only smoothed).
     coarsest: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
-    opts: MultigridOptions,
 }
 
 /// Coarsening that merges fewer than this share of the nodes has stalled.
 const MIN_REDUCTION: f64 = 0.75;
 const MAX_LEVELS: usize = 12;
 
-impl<'a> Multigrid<'a> {
-    /// The hierarchy for `a`, whose unknown u sits at `positions[u]`; `spacing` is D.
+impl Hierarchy {
+    /// The coarse levels for `a`, whose unknown u sits at `positions[u]`; `spacing` is D.
     pub fn new(
-        a: &'a SymMatrix,
+        a: &SymMatrix,
         positions: &[[f64; 3]],
         spacing: f64,
-        opts: MultigridOptions,
-    ) -> Multigrid<'a> {
+        opts: &MultigridOptions,
+    ) -> Hierarchy {
         assert_eq!(positions.len(), a.n(), "one position per unknown");
         let h = opts.cell_over_spacing * spacing;
         let mut keys: Vec<[i32; 3]> = positions
@@ -257,7 +263,7 @@ impl<'a> Multigrid<'a> {
             .collect();
         let mut coarse: Vec<SymMatrix> = Vec::new();
         let mut transfer = Vec::new();
-        let mut inv_d = vec![inverse_diagonal(a)];
+        let mut inv_d = Vec::new();
         loop {
             let level = coarse.last().unwrap_or(a);
             let n = level.n();
@@ -291,27 +297,58 @@ impl<'a> Multigrid<'a> {
         } else {
             None
         };
-        let fine_single = SingleMatrix::new(a);
-        Multigrid {
-            fine: a,
-            fine_single,
+        Hierarchy {
+            fine_len: a.n(),
             coarse,
             inv_d,
             transfer,
             coarsest,
+        }
+    }
+
+    /// Number of unknowns of the fine level it was built for.
+    pub fn fine_len(&self) -> usize {
+        self.fine_len
+    }
+}
+
+/// One application of the multigrid: the current fine matrix with a [`Hierarchy`] of coarse levels.
+pub struct Multigrid<'a> {
+    fine: &'a SymMatrix,
+    /// `fine` in single precision (see [`SingleMatrix`]).
+    fine_single: SingleMatrix<'a>,
+    fine_inv_d: Vec<f64>,
+    h: &'a Hierarchy,
+    opts: MultigridOptions,
+}
+
+impl<'a> Multigrid<'a> {
+    /// The preconditioner for `a` with coarse levels `h` (built for `a` or for an earlier matrix of the same
+    /// unknowns).
+    pub fn new(a: &'a SymMatrix, h: &'a Hierarchy, opts: MultigridOptions) -> Multigrid<'a> {
+        assert_eq!(
+            h.fine_len,
+            a.n(),
+            "the hierarchy was built for other unknowns"
+        );
+        Multigrid {
+            fine: a,
+            fine_single: SingleMatrix::new(a),
+            fine_inv_d: inverse_diagonal(a),
+            h,
             opts,
         }
     }
 
     /// Number of levels, the finest included.
     pub fn levels(&self) -> usize {
-        self.coarse.len() + 1
+        self.h.coarse.len() + 1
     }
 
     /// Unknowns per level, finest first.
     pub fn sizes(&self) -> Vec<usize> {
         std::iter::once(self.fine.n())
-            .chain(self.coarse.iter().map(SymMatrix::n))
+            .chain(self.h.coarse.iter().map(SymMatrix::n))
             .collect()
     }
 
@@ -321,7 +358,15 @@ impl<'a> Multigrid<'a> {
             m.n() + (0..m.n()).map(|i| m.end[i] - m.start[i]).sum::<usize>()
         };
         let fine = nnz(self.fine) as f64;
-        (fine + self.coarse.iter().map(nnz).sum::<usize>() as f64) / fine
+        (fine + self.h.coarse.iter().map(nnz).sum::<usize>() as f64) / fine
+    }
+
+    fn inv_d(&self, level: usize) -> &[f64] {
+        if level == 0 {
+            &self.fine_inv_d
+        } else {
+            &self.h.inv_d[level - 1]
+        }
     }
 
     /// r = b - A x on `level` (the finest in single precision).
@@ -329,14 +374,14 @@ impl<'a> Multigrid<'a> {
         if level == 0 {
             self.fine_single.residual(b, x, r)
         } else {
-            self.coarse[level - 1].residual(b, x, r)
+            self.h.coarse[level - 1].residual(b, x, r)
         }
     }
 
     /// z += omega D^-1 (r - A z) on `level`, with `tmp` as workspace.
     fn sweep(&self, level: usize, r: &[f64], z: &mut [f64], tmp: &mut [f64]) {
         self.residual(level, r, z, tmp);
-        let (w, d) = (self.opts.jacobi_weight, &self.inv_d[level]);
+        let (w, d) = (self.opts.jacobi_weight, self.inv_d(level));
         let tmp = &*tmp;
         for_chunks(z, |base, zs| {
             for (k, zk) in zs.iter_mut().enumerate() {
@@ -347,7 +392,7 @@ impl<'a> Multigrid<'a> {
 
     /// z = omega D^-1 r: the first sweep from z = 0.
     fn first_sweep(&self, level: usize, r: &[f64], z: &mut [f64]) {
-        let (w, d) = (self.opts.jacobi_weight, &self.inv_d[level]);
+        let (w, d) = (self.opts.jacobi_weight, self.inv_d(level));
         for_chunks(z, |base, zs| {
             for (k, zk) in zs.iter_mut().enumerate() {
                 *zk = w * d[base + k] * r[base + k];
@@ -360,8 +405,8 @@ impl<'a> Multigrid<'a> {
         let n = r.len();
         let nu = self.opts.sweeps.max(1);
         let mut tmp = vec![0.0; n];
-        if level == self.coarse.len() {
-            if let Some(ch) = &self.coarsest {
+        if level == self.h.coarse.len() {
+            if let Some(ch) = &self.h.coarsest {
                 let x = ch.solve(&nalgebra::DVector::from_column_slice(r));
                 z.copy_from_slice(x.as_slice());
             } else {
@@ -377,7 +422,7 @@ impl<'a> Multigrid<'a> {
             self.sweep(level, r, z, &mut tmp);
         }
         self.residual(level, r, z, &mut tmp);
-        let t = &self.transfer[level];
+        let t = &self.h.transfer[level];
         let nc = t.coarse_len();
         let mut rc = vec![0.0; nc];
         t.restrict(&tmp, &mut rc);
@@ -445,21 +490,22 @@ mod tests {
     #[test]
     fn galerkin_coarse_matrix_is_p_transpose_a_p() {
         let (a, pos) = poisson(6);
-        let mg = Multigrid::new(
+        let h = Hierarchy::new(
             &a,
             &pos,
             1.0,
-            MultigridOptions {
+            &MultigridOptions {
                 coarsest_size: 1,
                 ..Default::default()
             },
         );
+        let mg = Multigrid::new(&a, &h, MultigridOptions::default());
         assert!(mg.levels() >= 3, "levels {:?}", mg.sizes());
         // 216 unknowns in cells of 2 x 2 x 2: 27 aggregates.
         assert_eq!(mg.sizes()[1], 27);
-        let t = &mg.transfer[0];
+        let t = &h.transfer[0];
         let dense = a.to_sprs().to_dense();
-        let coarse = mg.coarse[0].to_sprs().to_dense();
+        let coarse = h.coarse[0].to_sprs().to_dense();
         for ci in 0..27 {
             for cj in 0..27 {
                 let mut want = 0.0;
@@ -475,7 +521,7 @@ mod tests {
                 );
             }
         }
-        assert_eq!(mg.coarse[0].asymmetry(), 0.0);
+        assert_eq!(h.coarse[0].asymmetry(), 0.0);
     }
 
     #[test]
@@ -492,7 +538,8 @@ mod tests {
             coarse_scale: 1.0,
             ..Default::default()
         };
-        let mg = Multigrid::new(&a, &pos, 1.0, opts);
+        let h = Hierarchy::new(&a, &pos, 1.0, &opts);
+        let mg = Multigrid::new(&a, &h, opts);
         let mut x_m = vec![0.0; n];
         let sm = pcg_with(&a, &mg, &b, &mut x_m, 1e-10, 5000);
         assert!(sj.converged && sm.converged, "{sj:?} {sm:?}");
