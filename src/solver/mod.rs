@@ -24,14 +24,23 @@ pub struct SymMatrix {
 
 pub(crate) const CHUNK: usize = 1024;
 
-/// Vectors shorter than this are processed on the calling thread: waking the pool would cost more than
-/// the work (the coarse levels of the multigrid, small 2D systems).
-const SEQUENTIAL_BELOW: usize = 4 * CHUNK;
+/// Shortest output processed in parallel by a loop over matrix rows (about 100 multiply-adds per element
+/// in 3D). Shorter ones run on the calling thread: waking the pool costs tens of microseconds, more than
+/// the work (the multigrid's coarse levels, small 2D systems).
+pub(crate) const MATRIX_ROWS: usize = 4 * CHUNK;
+/// The same for element-wise vector operations (a few flops per element): a CG step has half a dozen of
+/// them, and below this length each would wait longer for the pool than it computes.
+pub(crate) const VECTOR: usize = 128 * CHUNK;
 
-/// Calls `f(first_index, chunk)` on consecutive chunks of `out`, in parallel for long vectors.
+/// Calls `f(first_index, chunk)` on consecutive chunks of `out`, in parallel when `out` has at least
+/// `min_parallel` elements ([`MATRIX_ROWS`] or [`VECTOR`]).
 #[inline]
-pub(crate) fn for_chunks<T: Send>(out: &mut [T], f: impl Fn(usize, &mut [T]) + Sync + Send) {
-    if out.len() < SEQUENTIAL_BELOW {
+pub(crate) fn for_chunks<T: Send>(
+    out: &mut [T],
+    min_parallel: usize,
+    f: impl Fn(usize, &mut [T]) + Sync + Send,
+) {
+    if out.len() < min_parallel {
         out.chunks_mut(CHUNK)
             .enumerate()
             .for_each(|(c, o)| f(c * CHUNK, o));
@@ -76,7 +85,7 @@ impl SymMatrix {
 
     /// y = A x, rows in parallel.
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
-        for_chunks(y, |base, ys| {
+        for_chunks(y, MATRIX_ROWS, |base, ys| {
             for (k, yi) in ys.iter_mut().enumerate() {
                 *yi = self.row_times(base + k, x);
             }
@@ -85,7 +94,7 @@ impl SymMatrix {
 
     /// y = A x, returning x . y (fixed-order reduction).
     pub fn mul_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
-        for_chunks_sum(y, |base, ys| {
+        for_chunks_sum(y, MATRIX_ROWS, |base, ys| {
             let mut acc = 0.0;
             for (k, yi) in ys.iter_mut().enumerate() {
                 let i = base + k;
@@ -99,7 +108,7 @@ impl SymMatrix {
 
     /// r = b - A x, rows in parallel.
     pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
-        for_chunks(r, |base, rs| {
+        for_chunks(r, MATRIX_ROWS, |base, rs| {
             for (k, ri) in rs.iter_mut().enumerate() {
                 let i = base + k;
                 *ri = b[i] - self.row_times(i, x);
@@ -164,9 +173,10 @@ pub(crate) fn sparse_dot<V: Copy + Into<f64>>(col: &[u32], val: &[V], x: &[f64])
 #[inline]
 pub(crate) fn for_chunks_sum<T: Send>(
     out: &mut [T],
+    min_parallel: usize,
     f: impl Fn(usize, &mut [T]) -> f64 + Sync + Send,
 ) -> f64 {
-    if out.len() < SEQUENTIAL_BELOW {
+    if out.len() < min_parallel {
         out.chunks_mut(CHUNK)
             .enumerate()
             .map(|(c, o)| f(c * CHUNK, o))
@@ -190,7 +200,7 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
         a[r.clone()].iter().zip(&b[r]).map(|(p, q)| p * q).sum()
     };
     let chunks = a.len().div_ceil(CHUNK);
-    let parts: Vec<f64> = if a.len() < SEQUENTIAL_BELOW {
+    let parts: Vec<f64> = if a.len() < VECTOR {
         (0..chunks).map(chunk).collect()
     } else {
         (0..chunks).into_par_iter().map(chunk).collect()
@@ -227,7 +237,7 @@ impl Jacobi {
 
 impl Preconditioner for Jacobi {
     fn apply(&self, r: &[f64], z: &mut [f64]) {
-        for_chunks(z, |base, zs| {
+        for_chunks(z, VECTOR, |base, zs| {
             for (k, zk) in zs.iter_mut().enumerate() {
                 *zk = r[base + k] * self.inv_d[base + k];
             }
@@ -290,12 +300,12 @@ pub fn pcg_with(
         }
         let alpha = rz / pq;
         // x += alpha p; then r -= alpha q and the new r . r in one pass.
-        for_chunks(x, |base, xs| {
+        for_chunks(x, VECTOR, |base, xs| {
             for (k, xk) in xs.iter_mut().enumerate() {
                 *xk += alpha * p[base + k];
             }
         });
-        let rr = for_chunks_sum(&mut r, |base, rs| {
+        let rr = for_chunks_sum(&mut r, VECTOR, |base, rs| {
             let mut acc = 0.0;
             for (k, rk) in rs.iter_mut().enumerate() {
                 *rk -= alpha * q[base + k];
@@ -312,7 +322,7 @@ pub fn pcg_with(
         let rz_new = dot(&r, &z);
         let beta = rz_new / rz;
         rz = rz_new;
-        for_chunks(&mut p, |base, ps| {
+        for_chunks(&mut p, VECTOR, |base, ps| {
             for (k, pk) in ps.iter_mut().enumerate() {
                 *pk = z[base + k] + beta * *pk;
             }

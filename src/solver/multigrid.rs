@@ -13,7 +13,9 @@
 //! matrices almost as dense per row as the fine one, but each level has an eighth of the rows, so a
 //! V-cycle costs little more than its fine-level sweeps.
 
-use super::{for_chunks, inverse_diagonal, sparse_dot, Preconditioner, SymMatrix};
+use super::{
+    for_chunks, inverse_diagonal, sparse_dot, Preconditioner, SymMatrix, MATRIX_ROWS, VECTOR,
+};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -105,7 +107,7 @@ impl Transfer {
 
     /// rc = P^T r: the sum over each aggregate.
     fn restrict(&self, r: &[f64], rc: &mut [f64]) {
-        for_chunks(rc, |base, out| {
+        for_chunks(rc, VECTOR, |base, out| {
             for (k, v) in out.iter_mut().enumerate() {
                 let cc = base + k;
                 *v = self.members[self.start[cc]..self.start[cc + 1]]
@@ -118,7 +120,7 @@ impl Transfer {
 
     /// z += P zc.
     fn prolong_add(&self, zc: &[f64], z: &mut [f64]) {
-        for_chunks(z, |base, zs| {
+        for_chunks(z, VECTOR, |base, zs| {
             for (zi, &c) in zs.iter_mut().zip(&self.agg[base..]) {
                 *zi += zc[c as usize];
             }
@@ -208,7 +210,7 @@ impl<'a> SingleMatrix<'a> {
 
     fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
         let a = self.a;
-        for_chunks(r, |base, rs| {
+        for_chunks(r, MATRIX_ROWS, |base, rs| {
             for (k, ri) in rs.iter_mut().enumerate() {
                 let i = base + k;
                 let (s, e) = (a.start[i], a.end[i]);
@@ -383,7 +385,7 @@ impl<'a> Multigrid<'a> {
         self.residual(level, r, z, tmp);
         let (w, d) = (self.opts.jacobi_weight, self.inv_d(level));
         let tmp = &*tmp;
-        for_chunks(z, |base, zs| {
+        for_chunks(z, VECTOR, |base, zs| {
             for (k, zk) in zs.iter_mut().enumerate() {
                 *zk += w * d[base + k] * tmp[base + k];
             }
@@ -393,7 +395,7 @@ impl<'a> Multigrid<'a> {
     /// z = omega D^-1 r: the first sweep from z = 0.
     fn first_sweep(&self, level: usize, r: &[f64], z: &mut [f64]) {
         let (w, d) = (self.opts.jacobi_weight, self.inv_d(level));
-        for_chunks(z, |base, zs| {
+        for_chunks(z, VECTOR, |base, zs| {
             for (k, zk) in zs.iter_mut().enumerate() {
                 *zk = w * d[base + k] * r[base + k];
             }
