@@ -1,6 +1,7 @@
 //! Benchmark of the pressure solve alone: the systems of a few steps of a case, solved from the step's own
-//! warm start by Jacobi-CG and by multigrid-CG with several settings. Prints iterations and wall time
-//! (set-up included) per variant.
+//! warm start by Jacobi-CG and by multigrid-CG with its default settings and with one setting changed at a
+//! time. Prints lambda_max(D^-1 A), and iterations and wall time (set-up of the coarse levels included)
+//! per variant.
 //!
 //!     cargo run --release --example bench_solver -- CASE.toml [WARMUP_STEPS] [SAMPLES] [EVERY]
 //!
@@ -139,20 +140,35 @@ fn main() -> anyhow::Result<()> {
     let tol = case.solver.tolerance;
     let mut variants: Vec<(String, Option<MultigridOptions>)> = vec![("jacobi".into(), None)];
     let base = MultigridOptions::default();
-    for cell in [2.0] {
-        for scale in [1.0, 1.4, 1.6, 1.8] {
-            for w in [0.9, 1.0, 1.1] {
-                variants.push((
-                    format!("mg cell {cell} scale {scale} w {w}"),
-                    Some(MultigridOptions {
-                        cell_over_spacing: cell,
-                        coarse_scale: scale,
-                        jacobi_weight: w,
-                        ..base
-                    }),
-                ));
-            }
-        }
+    variants.push(("multigrid (default)".into(), Some(base)));
+    for (name, o) in [
+        (
+            "multigrid, coarse_scale 1",
+            MultigridOptions {
+                coarse_scale: 1.0,
+                ..base
+            },
+        ),
+        (
+            "multigrid, jacobi_weight 0.8",
+            MultigridOptions {
+                jacobi_weight: 0.8,
+                ..base
+            },
+        ),
+        (
+            "multigrid, 2 sweeps",
+            MultigridOptions { sweeps: 2, ..base },
+        ),
+        (
+            "multigrid, cells of 3 D",
+            MultigridOptions {
+                cell_over_spacing: 3.0,
+                ..base
+            },
+        ),
+    ] {
+        variants.push((name.into(), Some(o)));
     }
     {
         // lambda_max of D^-1 A by power iteration: the Jacobi weight must stay below 2 / lambda_max.
@@ -197,7 +213,7 @@ fn main() -> anyhow::Result<()> {
             };
             let wall = t0.elapsed().as_secs_f64();
             println!(
-                "  {name:32} {:4} it  {:7.2} ms (set-up {:5.2} ms) residual {:.1e}{info}",
+                "  {name:30} {:4} it  {:7.2} ms (set-up {:5.2} ms) residual {:.1e}{info}",
                 st.iterations,
                 1e3 * wall,
                 1e3 * setup,

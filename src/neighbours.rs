@@ -14,6 +14,17 @@ pub struct NeighbourLists {
     pub start: Vec<usize>,
     /// Candidate neighbour indices (every kind), within r_e + skin at build time.
     pub candidates: Vec<u32>,
+    /// Per row, how many of its first candidates are fixed, i.e. the row and the candidate are both walls
+    /// or obstacles, which do not move (a fixed row lists its fixed candidates first). Their pair geometry
+    /// is the same at every step until the next rebuild.
+    pub fixed: Vec<u32>,
+}
+
+impl Kind {
+    /// Walls and obstacles stay where the scene put them; fluid and the gate move.
+    pub fn is_fixed(self) -> bool {
+        matches!(self, Kind::Wall | Kind::Obstacle)
+    }
 }
 
 /// The grid and its lists.
@@ -197,20 +208,29 @@ impl NeighbourSearch {
             start.push(start.last().unwrap() + c);
         }
         let mut candidates = vec![0u32; *start.last().unwrap()];
+        let mut fixed = vec![0u32; rows.len()];
         split_rows(&mut candidates, &start)
             .into_par_iter()
-            .zip(rows.par_iter())
-            .for_each(|(out, &i)| {
+            .zip(rows.par_iter().zip(fixed.par_iter_mut()))
+            .for_each(|(out, (&i, nfixed))| {
                 let mut k = 0;
                 visit(i as usize, &mut |j| {
                     out[k] = j as u32;
                     k += 1;
                 });
+                if p.kind[i as usize].is_fixed() {
+                    out.sort_by_key(|&j| !p.kind[j as usize].is_fixed()); // stable: fixed first
+                    *nfixed = out
+                        .iter()
+                        .take_while(|&&j| p.kind[j as usize].is_fixed())
+                        .count() as u32;
+                }
             });
         self.lists = NeighbourLists {
             rows,
             start,
             candidates,
+            fixed,
         };
         self.reference = p.pos.clone();
         self.rebuilds += 1;

@@ -82,6 +82,9 @@ pub struct Skips {
     pub far_walls: bool,
     /// With nu = 0 the viscous term is not evaluated (it would add zero).
     pub inviscid_viscosity: bool,
+    /// The pair geometry of two fixed particles (walls, obstacles) is computed once per neighbour-list
+    /// rebuild instead of every step.
+    pub fixed_pairs: bool,
 }
 
 impl Default for Skips {
@@ -89,6 +92,7 @@ impl Default for Skips {
         Skips {
             far_walls: true,
             inviscid_viscosity: true,
+            fixed_pairs: true,
         }
     }
 }
@@ -170,6 +174,8 @@ pub struct Simulation {
     /// Pairs stored at the candidate slots of the neighbour lists; `npairs[row]` are valid.
     pairs: Vec<Pair>,
     npairs: Vec<u32>,
+    /// `fixed_pairs[row]` of those pairs are with fixed candidates and kept between rebuilds.
+    fixed_pairs: Vec<u32>,
     /// Particle index -> list row (u32::MAX if none).
     row_of: Vec<u32>,
     /// Particle index -> pressure unknown (u32::MAX if none).
@@ -244,6 +250,7 @@ impl Simulation {
             search,
             pairs: Vec::new(),
             npairs: Vec::new(),
+            fixed_pairs: Vec::new(),
             row_of: Vec::new(),
             unknown_of: Vec::new(),
             gate_velocity: [0.0; 3],
@@ -301,25 +308,41 @@ impl Simulation {
     }
 
     /// Pairs within r_e for every list row, in parallel, into the padded slots of the candidate lists.
-    fn compute_pairs(&mut self) {
+    /// The pairs of a wall row with its fixed candidates (walls, obstacles) lead its list and do not change
+    /// between list rebuilds, so they are computed only when `all` (after a rebuild); a scene's walls are
+    /// most of its rows, and most of their pairs are with other walls.
+    fn compute_pairs(&mut self, all: bool) {
         let g = self.params.geometry;
         let lists = &self.search.lists;
         let pos = &self.scene.particles.pos;
         self.pairs.resize(lists.candidates.len(), Pair::default());
         self.npairs.resize(lists.rows.len(), 0);
+        self.fixed_pairs.resize(lists.rows.len(), 0);
         split_rows(&mut self.pairs, &lists.start)
             .into_par_iter()
-            .zip(self.npairs.par_iter_mut())
+            .zip(
+                self.npairs
+                    .par_iter_mut()
+                    .zip(self.fixed_pairs.par_iter_mut()),
+            )
             .enumerate()
-            .for_each(|(r, (out, count))| {
+            .for_each(|(r, (out, (count, nfixed)))| {
                 let i = lists.rows[r] as usize;
                 let xi = &pos[i];
-                let mut k = 0;
-                for &j in &lists.candidates[lists.start[r]..lists.start[r + 1]] {
+                let cands = &lists.candidates[lists.start[r]..lists.start[r + 1]];
+                let from = if all { 0 } else { lists.fixed[r] as usize };
+                let mut k = if all { 0 } else { *nfixed as usize };
+                for (c, &j) in cands.iter().enumerate().skip(from) {
+                    if all && c == lists.fixed[r] as usize {
+                        *nfixed = k as u32;
+                    }
                     if let Some(p) = method::pair(&g, xi, &pos[j as usize], j) {
                         out[k] = p;
                         k += 1;
                     }
+                }
+                if all && lists.fixed[r] as usize == cands.len() {
+                    *nfixed = k as u32;
                 }
                 *count = k as u32;
             });
@@ -351,7 +374,11 @@ impl Simulation {
             }
         }
         let t1 = Instant::now();
-        self.compute_pairs();
+        self.compute_pairs(
+            rebuilt
+                || !self.params.skips.fixed_pairs
+                || self.fixed_pairs.len() != self.search.lists.rows.len(),
+        );
         let t2 = Instant::now();
 
         let g = self.params.geometry;
@@ -999,6 +1026,36 @@ z_m = [0.0, 0.2]
             assert!(
                 err <= 1e-8 * want.amax(),
                 "gate {gate}: multigrid error {err}"
+            );
+        }
+    }
+
+    #[test]
+    fn fixed_wall_pairs_kept_between_rebuilds_change_nothing() {
+        let case = small_case(true);
+        let run = |keep: bool| {
+            let mut params = Params::from_case(&case);
+            params.skips.fixed_pairs = keep;
+            let mut sim = Simulation::new(params, Scene::build(&case));
+            sim.gate_velocity = [0.0, 0.0, 2.0];
+            for _ in 0..150 {
+                sim.step().unwrap();
+            }
+            assert!(sim.rebuilds() >= 2, "the run must rebuild its lists");
+            let p = &sim.scene.particles;
+            let mut by_id: Vec<(u32, f64, [f64; 3])> = (0..p.len())
+                .map(|i| (p.id[i], p.pressure[i], p.pos[i]))
+                .collect();
+            by_id.sort_by_key(|v| v.0);
+            by_id
+        };
+        let (kept, fresh) = (run(true), run(false));
+        assert_eq!(kept.len(), fresh.len());
+        for (a, b) in kept.iter().zip(&fresh) {
+            assert!(
+                a.1 == b.1 && a.2 == b.2,
+                "particle {}: {a:?} against {b:?}",
+                a.0
             );
         }
     }
