@@ -5,7 +5,8 @@
 //!
 //! 1. Wall particles far from fluid out of the step (`Skips::far_walls`), on the X2 dam break at t = 0
 //!    and, given a run archive and a snapshot number, on a later state of that run.
-//! 2. Viscosity skipped when nu = 0 (`Skips::inviscid_viscosity`).
+//! 2. Viscosity skipped when nu = 0 (`Skips::inviscid_viscosity`), and the pair geometry of two walls
+//!    computed once per neighbour-list rebuild (`Skips::fixed_pairs`).
 //! 3. Walls written once in the archive (`/static`) instead of in every snapshot.
 //! 4. Only the requested outputs: the cost per step of each probe kind.
 //! 5. A 2D case for a flow uniform across the tank's depth: the Lobovsky case in 2D and 3D at one spacing.
@@ -144,6 +145,31 @@ fn main() -> anyhow::Result<()> {
         no_visc,
         steps,
     )?;
+
+    // 2b. Pair geometry of two fixed particles (walls) once per list rebuild.
+    let every_step = Skips {
+        fixed_pairs: false,
+        ..Skips::default()
+    };
+    compare(
+        "wall-wall pairs once per list rebuild, X2 at t = 0",
+        &x2,
+        &scene,
+        every_step,
+        steps,
+    )?;
+    if let (Some(h5), Some(k)) = (args.get(2), args.get(3)) {
+        let mut later = Scene::build(&x2);
+        later.particles = fvp::archive::read_particles(Path::new(h5), k.parse()?)?;
+        later.particles.remove_kind(Kind::Gate);
+        compare(
+            &format!("wall-wall pairs once per list rebuild, snapshot {k} of {h5}"),
+            &x2,
+            &later,
+            every_step,
+            steps,
+        )?;
+    }
     println!();
 
     // 3. Walls once in /static against walls in every snapshot.
