@@ -330,20 +330,23 @@ impl Simulation {
                 let i = lists.rows[r] as usize;
                 let xi = &pos[i];
                 let cands = &lists.candidates[lists.start[r]..lists.start[r + 1]];
-                let from = if all { 0 } else { lists.fixed[r] as usize };
-                let mut k = if all { 0 } else { *nfixed as usize };
-                for (c, &j) in cands.iter().enumerate().skip(from) {
-                    if all && c == lists.fixed[r] as usize {
-                        *nfixed = k as u32;
+                let mut k = 0;
+                let mut add = |cs: &[u32], k: &mut usize| {
+                    for &j in cs {
+                        if let Some(p) = method::pair(&g, xi, &pos[j as usize], j) {
+                            out[*k] = p;
+                            *k += 1;
+                        }
                     }
-                    if let Some(p) = method::pair(&g, xi, &pos[j as usize], j) {
-                        out[k] = p;
-                        k += 1;
-                    }
-                }
-                if all && lists.fixed[r] as usize == cands.len() {
+                };
+                let (fixed, moving) = cands.split_at(lists.fixed[r] as usize);
+                if all {
+                    add(fixed, &mut k);
                     *nfixed = k as u32;
+                } else {
+                    k = *nfixed as usize;
                 }
+                add(moving, &mut k);
                 *count = k as u32;
             });
     }

@@ -166,15 +166,6 @@ pub fn write_tables(dir: &Path, res: &Results) -> Result<Outputs, BenchError> {
     let json = serde_json::to_string_pretty(res).expect("plain data serialises") + "\n";
     std::fs::write(&out.json, json).map_err(io(&out.json))?;
     std::fs::write(&out.csv, table::csv(&res.rows)).map_err(io(&out.csv))?;
-    let prov = table::Provenance {
-        sweep_file: res.sweep_file.clone(),
-        command_line: res.command_line.clone(),
-        commit: res.commit.clone(),
-        host: res.host.clone(),
-        threads: res.threads,
-        date: res.date.clone(),
-        sweep_wall_s: res.sweep_wall_s,
-    };
     let mut md = String::new();
     if res.rows.len() < res.planned {
         md.push_str(&format!(
@@ -183,12 +174,7 @@ pub fn write_tables(dir: &Path, res: &Results) -> Result<Outputs, BenchError> {
             res.planned
         ));
     }
-    md.push_str(&table::markdown(
-        &res.sweep,
-        &res.description,
-        &prov,
-        &res.rows,
-    ));
+    md.push_str(&table::markdown(res));
     std::fs::write(&out.markdown, md).map_err(io(&out.markdown))?;
     Ok(out)
 }

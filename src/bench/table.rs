@@ -3,6 +3,7 @@
 use super::pareto::{fronts, MEASURES};
 use super::run::{Row, Status};
 use super::sweep::Benchmark;
+use super::Results;
 use crate::analysis::gum::format_sig;
 use std::fmt::Write as _;
 
@@ -207,19 +208,9 @@ fn table(out: &mut String, head: &[&str], body: &[Vec<String>]) {
     out.push('\n');
 }
 
-/// What bench.md says about where the numbers come from.
-pub struct Provenance {
-    pub sweep_file: String,
-    pub command_line: String,
-    pub commit: String,
-    pub host: String,
-    pub threads: usize,
-    pub date: String,
-    pub sweep_wall_s: f64,
-}
-
-/// bench.md: the tables, by benchmark, and the time split.
-pub fn markdown(name: &str, description: &str, prov: &Provenance, rows: &[Row]) -> String {
+/// bench.md: the tables, by benchmark, and the time split, with where the numbers come from.
+pub fn markdown(res: &Results) -> String {
+    let (name, description, rows) = (&res.sweep, &res.description, &res.rows[..]);
     let pareto = on_fronts(rows);
     let mut out = String::new();
     let _ = writeln!(out, "# fvp bench: sweep `{name}`\n");
@@ -232,14 +223,14 @@ pub fn markdown(name: &str, description: &str, prov: &Provenance, rows: &[Row]) 
          Do not edit: run the command again. Every figure is in `bench.csv`; the plot is `pareto.png`. \
          ★ marks a point on a Pareto front (no other point of its dimension is both faster and more \
          accurate by that panel's measure).\n",
-        prov.command_line,
-        prov.sweep_file,
-        prov.date,
-        prov.commit,
-        prov.host,
-        prov.threads,
+        res.command_line,
+        res.sweep_file,
+        res.date,
+        res.commit,
+        res.host,
+        res.threads,
         rows.len(),
-        sig(prov.sweep_wall_s, 3)
+        sig(res.sweep_wall_s, 3)
     );
     let _ = writeln!(out, "![error against wall time](pareto.png)\n");
     let pick = |b: Benchmark| -> Vec<usize> {

@@ -180,8 +180,6 @@ pub(crate) fn for_chunks_sum<T: Send>(
         out.chunks_mut(CHUNK)
             .enumerate()
             .map(|(c, o)| f(c * CHUNK, o))
-            .collect::<Vec<f64>>()
-            .iter()
             .sum()
     } else {
         out.par_chunks_mut(CHUNK)
