@@ -3,10 +3,10 @@
 //!
 //!     cargo run --release --example skip_savings -- [STEPS] [RUN.h5 SNAPSHOT] [--no-relax]
 //!
-//! 1. Wall particles far from fluid out of the step (`Skips::far_walls`), on the X2 dam break at t = 0
-//!    and, given a run archive and a snapshot number, on a later state of that run.
-//! 2. Viscosity skipped when nu = 0 (`Skips::inviscid_viscosity`), and the pair geometry of two walls
-//!    computed once per neighbour-list rebuild (`Skips::fixed_pairs`).
+//! 1. Wall particles far from fluid out of the step (`Skips::far_walls`), and the pair geometry of two
+//!    walls computed once per neighbour-list rebuild (`Skips::fixed_pairs`), each on the X2 dam break at
+//!    t = 0 and, given a run archive and a snapshot number, on a later state of that run.
+//! 2. Viscosity skipped when nu = 0 (`Skips::inviscid_viscosity`).
 //! 3. Walls written once in the archive (`/static`) instead of in every snapshot.
 //! 4. Only the requested outputs: the cost per step of each probe kind.
 //! 5. A 2D case for a flow uniform across the tank's depth: the Lobovsky case in 2D and 3D at one spacing.
@@ -104,31 +104,41 @@ fn main() -> anyhow::Result<()> {
     );
     println!("|---|---|---|---|---|---|");
 
-    // 1. Far walls.
+    // 1. Far walls, and the pair geometry of two fixed particles (walls) once per list rebuild: at t = 0
+    // and, given an archive and a snapshot, on a later state of that run (read once).
     let (x2, _) = load("cases/dam_break_x2.toml")?;
     let scene = Scene::build(&x2);
+    let later = match (args.get(2), args.get(3)) {
+        (Some(h5), Some(k)) => {
+            let mut later = Scene::build(&x2);
+            later.particles = fvp::archive::read_particles(Path::new(h5), k.parse()?)?;
+            later.particles.remove_kind(Kind::Gate);
+            Some((format!("snapshot {k} of {h5}"), later))
+        }
+        _ => None,
+    };
     let no_far = Skips {
         far_walls: false,
         ..Skips::default()
     };
-    compare(
-        "far walls, X2 dam break at t = 0",
-        &x2,
-        &scene,
-        no_far,
-        steps,
-    )?;
-    if let (Some(h5), Some(k)) = (args.get(2), args.get(3)) {
-        let mut later = Scene::build(&x2);
-        later.particles = fvp::archive::read_particles(Path::new(h5), k.parse()?)?;
-        later.particles.remove_kind(Kind::Gate);
+    let every_step = Skips {
+        fixed_pairs: false,
+        ..Skips::default()
+    };
+    for (what, off) in [
+        ("far walls", no_far),
+        ("wall-wall pairs once per list rebuild", every_step),
+    ] {
         compare(
-            &format!("far walls, snapshot {k} of {h5}"),
+            &format!("{what}, X2 dam break at t = 0"),
             &x2,
-            &later,
-            no_far,
+            &scene,
+            off,
             steps,
         )?;
+        if let Some((at, later)) = &later {
+            compare(&format!("{what}, {at}"), &x2, later, off, steps)?;
+        }
     }
 
     // 2. Viscosity with nu = 0.
@@ -145,31 +155,6 @@ fn main() -> anyhow::Result<()> {
         no_visc,
         steps,
     )?;
-
-    // 2b. Pair geometry of two fixed particles (walls) once per list rebuild.
-    let every_step = Skips {
-        fixed_pairs: false,
-        ..Skips::default()
-    };
-    compare(
-        "wall-wall pairs once per list rebuild, X2 at t = 0",
-        &x2,
-        &scene,
-        every_step,
-        steps,
-    )?;
-    if let (Some(h5), Some(k)) = (args.get(2), args.get(3)) {
-        let mut later = Scene::build(&x2);
-        later.particles = fvp::archive::read_particles(Path::new(h5), k.parse()?)?;
-        later.particles.remove_kind(Kind::Gate);
-        compare(
-            &format!("wall-wall pairs once per list rebuild, snapshot {k} of {h5}"),
-            &x2,
-            &later,
-            every_step,
-            steps,
-        )?;
-    }
     println!();
 
     // 3. Walls once in /static against walls in every snapshot.
