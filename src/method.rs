@@ -429,6 +429,62 @@ mod tests {
         (xs, pairs)
     }
 
+    /// Stiffness K = dS_vec,x / d(delta) / D^(d-2) of the uniform-pressure part of the gradient for a
+    /// displacement mode of the cubic lattice: particle i moves by delta x, a neighbour at lattice offset o
+    /// by delta * shift(o) x. The acceleration of that part is -p S_vec / (rho V) = -p K delta / (rho D^2),
+    /// so K < 0 is a mode that grows at sigma = sqrt(p |K| / (rho D^2)) with no restoring force.
+    fn uniform_pressure_stiffness(dim: Dimension, shift: impl Fn([f64; 3]) -> f64) -> f64 {
+        let g = Geometry::new(dim, 1.0, 3.1, AngleFunction::Arcsin);
+        let delta = 1e-6;
+        let xi = [delta, 0.0, 0.0];
+        let mut xs = vec![xi];
+        for o in reference_offsets(g.dim, g.re / g.spacing) {
+            xs.push([o[0] + delta * shift(o), o[1], o[2]]);
+        }
+        let pairs: Vec<Pair> = (1..xs.len())
+            .filter_map(|j| pair(&g, &xi, &xs[j], j as u32))
+            .collect();
+        coverage_vector(&pairs, &xi, &xs)[0] / delta
+    }
+
+    #[test]
+    fn uniform_pressure_term_destabilises_the_layer_shear_of_the_cubic_lattice() {
+        // The paper's gradient keeps p_i: for a smooth pressure its force is -p_i S_vec_i / (rho V), a
+        // repulsive potential force. A particle displaced alone is pushed back (K > 0), and so is a
+        // checkerboard. Horizontal layers sliding alternately (+delta, -delta, ...) are pushed on (K < 0):
+        // the cubic start of still water is a saddle, the mode grows where p is largest (the floor), at a
+        // rate set by p and D and not by dt (reports/relax/README.md compares it with the runs).
+        for (dim, shear_k, single_k) in [
+            (Dimension::Two, -0.3768, 1.5373),
+            (Dimension::Three, -0.3427, 1.6077),
+        ] {
+            // z is the vertical in 2D (the x-z plane) as in 3D.
+            let parity = |o: [f64; 3]| {
+                if (o[2].round() as i64) % 2 == 0 {
+                    1.0
+                } else {
+                    -1.0
+                }
+            };
+            let shear = uniform_pressure_stiffness(dim, parity);
+            let single = uniform_pressure_stiffness(dim, |_| 0.0);
+            let checker = uniform_pressure_stiffness(dim, |o| {
+                let s: f64 = o.iter().map(|c| c.round()).sum();
+                if (s as i64) % 2 == 0 {
+                    1.0
+                } else {
+                    -1.0
+                }
+            });
+            assert!((shear - shear_k).abs() < 1e-3, "{dim:?}: shear K = {shear}");
+            assert!(
+                (single - single_k).abs() < 1e-3,
+                "{dim:?}: single K = {single}"
+            );
+            assert!(checker > 1.0, "{dim:?}: checkerboard K = {checker}");
+        }
+    }
+
     #[test]
     fn alpha_reference_constants() {
         // METHOD.md section 2: D = 1, r_e = 3.1.
