@@ -12,7 +12,8 @@ use fvp::case::{Case, PreconditionerKind};
 use fvp::scene::Scene;
 use fvp::sim::{Params, PressureSystem, Simulation};
 use fvp::solver::multigrid::{Hierarchy, Multigrid, MultigridOptions};
-use fvp::solver::{pcg, pcg_with, SymMatrix};
+use fvp::solver::upper::UpperTriangle;
+use fvp::solver::{pcg_with, Jacobi, SymMatrix};
 use std::io::{Read, Write};
 use std::time::Instant;
 
@@ -85,7 +86,6 @@ fn load(path: &str) -> std::io::Result<Vec<PressureSystem>> {
                     start,
                     end,
                     col,
-                    val32: val.iter().map(|&v| v as f32).collect(),
                     val,
                 },
                 rhs,
@@ -185,6 +185,25 @@ fn main() -> anyhow::Result<()> {
             v.iter_mut().zip(&w).for_each(|(vi, wi)| *vi = wi / norm);
         }
         println!("lambda_max(D^-1 A) of the first system: {lambda:.3}");
+        // The products alone: full rows against the upper triangle read once (solver::upper).
+        let reps = 50;
+        let time = |f: &mut dyn FnMut()| {
+            f();
+            let t0 = Instant::now();
+            for _ in 0..reps {
+                f();
+            }
+            1e3 * t0.elapsed().as_secs_f64() / reps as f64
+        };
+        let x: Vec<f64> = (0..n).map(|i| (i % 17) as f64 - 8.0).collect();
+        let t_full = time(&mut || a.mul(&x, &mut w));
+        let t0 = Instant::now();
+        let u = UpperTriangle::new(a);
+        let t_build = 1e3 * t0.elapsed().as_secs_f64();
+        let t_up = time(&mut || u.mul(&x, &mut w));
+        println!(
+            "mat-vec, cache warm: full rows {t_full:.3} ms; upper triangle {t_up:.3} ms (converted from full rows in {t_build:.2} ms; the time loop writes it in the assembly)"
+        );
     }
     for s in &systems {
         let a = &s.matrix;
@@ -196,19 +215,26 @@ fn main() -> anyhow::Result<()> {
         );
         for (name, opts) in &variants {
             let mut x = s.guess.clone();
+            // As in the time loop: CG and the smoother read the upper triangle (written by the assembly
+            // there, so its conversion here is left out of the timing).
+            let u = UpperTriangle::new(a);
             let t0 = Instant::now();
             let (st, setup, info) = match opts {
-                None => (pcg(a, &s.rhs, &mut x, tol, 5000), 0.0, String::new()),
+                None => (
+                    pcg_with(&u, &Jacobi::new(&a.diag), &s.rhs, &mut x, tol, 5000),
+                    0.0,
+                    String::new(),
+                ),
                 Some(o) => {
                     let h = Hierarchy::new(a, &s.positions, d, o);
-                    let mg = Multigrid::new(a, &h, *o);
+                    let mg = Multigrid::with_upper(&u, &h, *o);
                     let setup = t0.elapsed().as_secs_f64();
                     let info = format!(
                         " levels {:?} complexity {:.2}",
                         mg.sizes(),
                         mg.operator_complexity()
                     );
-                    (pcg_with(a, &mg, &s.rhs, &mut x, tol, 5000), setup, info)
+                    (pcg_with(&u, &mg, &s.rhs, &mut x, tol, 5000), setup, info)
                 }
             };
             let wall = t0.elapsed().as_secs_f64();

@@ -8,10 +8,11 @@ use crate::case::{
     ViscosityScheme,
 };
 use crate::method::{self, Geometry, Pair};
-use crate::neighbours::{split_ranges, split_rows, NeighbourSearch};
+use crate::neighbours::{split_rows, NeighbourSearch};
 use crate::scene::{Kind, Scene};
 use crate::solver::multigrid::{Hierarchy, Multigrid, MultigridOptions};
-use crate::solver::{self, SolveStats, SymMatrix};
+use crate::solver::upper::UpperTriangle;
+use crate::solver::{self, Jacobi, SolveStats, SymMatrix};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 use thiserror::Error;
@@ -185,7 +186,8 @@ pub struct Simulation {
     /// Fluid speed above which the run is declared unstable, m/s.
     pub speed_limit: f64,
     /// Storage of the pressure matrix, reused between steps.
-    matrix: SymMatrix,
+    /// The pressure matrix's upper triangle, as the solve reads it.
+    upper: UpperTriangle,
     /// Pressure of the step before the last, by particle id (NaN where unknown), for the warm start.
     previous_pressure: Vec<f64>,
     /// The multigrid's coarse levels and when they were built.
@@ -234,7 +236,7 @@ impl Simulation {
             .unwrap_or_else(|| 2.0 * (2.0 * params.g.max(1.0) * (hi[2] - lo[2])).sqrt());
         Simulation {
             speed_limit,
-            matrix: SymMatrix::default(),
+            upper: UpperTriangle::default(),
             previous_pressure: Vec::new(),
             hierarchy: None,
             record_system: false,
@@ -394,9 +396,10 @@ impl Simulation {
             .into_par_iter()
             .map(|r| {
                 let i = rows[r] as usize;
+                // A row's pairs with fixed particles come first (compute_pairs), and fluid is never
+                // fixed: only the moving pairs need a look, and an inactive wall has few or none.
                 kind[i].is_fluid()
-                    || self
-                        .row_pairs(r)
+                    || self.row_pairs(r)[self.fixed_pairs[r] as usize..]
                         .iter()
                         .any(|q| kind[q.j as usize].is_fluid())
             })
@@ -440,88 +443,54 @@ impl Simulation {
         let form = self.params.method.laplacian;
         let gamma = self.params.method.density_correction;
         let unknown_of = &self.unknown_of;
-        // The matrix's storage is reused from step to step (it is the largest allocation of the step).
-        let mut a = std::mem::take(&mut self.matrix);
-        // Row u gets the slots of its pair list (an upper bound of its entries).
-        let lists = &self.search.lists;
-        let nslots = lists.candidates.len();
-        a.start.clear();
-        a.start
-            .extend(unknown_rows.iter().map(|&r| lists.start[r as usize]));
-        a.end.resize(nu_count, 0);
-        a.diag.resize(nu_count, 0.0);
-        a.col.resize(nslots, 0);
-        a.val.resize(nslots, 0.0);
-        // The multigrid smoother reads a single-precision copy of the values (solver::multigrid).
-        let single = self.params.solver.preconditioner == PreconditionerKind::Multigrid;
-        a.val32.resize(if single { nslots } else { 0 }, 0.0);
-        let mut rhs = vec![0.0; nu_count];
-        {
-            let slots = |r: &u32| (lists.start[*r as usize], lists.start[*r as usize + 1]);
-            let cols = split_ranges(&mut a.col, unknown_rows.iter().map(slots));
-            let vals = split_ranges(&mut a.val, unknown_rows.iter().map(slots));
-            let mut vals32 = if single {
-                split_ranges(&mut a.val32, unknown_rows.iter().map(slots))
+        // The matrix is assembled as its upper triangle, each entry once (solver::upper), in row blocks
+        // of their own compact storage, reused from step to step (the largest allocation of the step).
+        // Per row: the source b_u and the free-surface share, the row sum (the term
+        // (p_i / R) max(A - S_i, 0), 0 for walls) over the diagonal, 0.3 and more at a free surface.
+        let mut up = std::mem::take(&mut self.upper);
+        let mut row_out = vec![(0.0, 0.0); nu_count];
+        up.assemble(nu_count, &mut row_out, |me, entries, (b, share)| {
+            let r = unknown_rows[me] as usize;
+            let i = rows[r] as usize;
+            let me = me as u32;
+            let pairs = self.row_pairs(r);
+            let fluid = kind[i].is_fluid();
+            let mut diag = 0.0;
+            for q in pairs {
+                let ju = unknown_of[q.j as usize];
+                if ju == NONE {
+                    continue; // inactive wall: no flux (Neumann), METHOD.md section 7
+                }
+                let w = g.kappa(form, q.inv_r) * q.ds;
+                if ju > me {
+                    entries.push(ju, -w);
+                }
+                diag += w;
+            }
+            let mut surface = 0.0;
+            let mut source;
+            if fluid {
+                let s = method::coverage(pairs);
+                surface = method::free_surface_term(&g, s);
+                diag += surface;
+                source = rho / dt
+                    * method::divergence(&g, pairs, &pos[i], pos, &vstar[i], &vstar, |_| true);
+                if gamma > 0.0 {
+                    // Density term: compressed particles (S_i > A) get a larger pressure.
+                    source -= gamma * rho / (dt * dt) * g.volume * (s / g.area - 1.0).max(0.0);
+                }
             } else {
-                Vec::new()
-            };
-            vals32.resize_with(nu_count, Default::default);
-            cols.into_par_iter()
-                .zip(vals.into_par_iter().zip(vals32.into_par_iter()))
-                .zip(a.diag.par_iter_mut().zip(rhs.par_iter_mut()))
-                .zip(a.end.par_iter_mut().zip(a.start.par_iter()))
-                .zip(unknown_rows.par_iter())
-                .for_each(|((((cs, (vs, v32)), (d, b)), (end, start)), &r)| {
-                    let i = rows[r as usize] as usize;
-                    let pairs = self.row_pairs(r as usize);
-                    let fluid = kind[i].is_fluid();
-                    let mut diag = 0.0;
-                    let mut k = 0;
-                    for q in pairs {
-                        let ju = unknown_of[q.j as usize];
-                        if ju == NONE {
-                            continue; // inactive wall: no flux (Neumann), METHOD.md section 7
-                        }
-                        let w = g.kappa(form, q.inv_r) * q.ds;
-                        cs[k] = ju;
-                        vs[k] = -w;
-                        if let Some(v) = v32.get_mut(k) {
-                            *v = -w as f32;
-                        }
-                        diag += w;
-                        k += 1;
-                    }
-                    let mut source;
-                    if fluid {
-                        let s = method::coverage(pairs);
-                        diag += method::free_surface_term(&g, s);
-                        source = rho / dt
-                            * method::divergence(
-                                &g,
-                                pairs,
-                                &pos[i],
-                                pos,
-                                &vstar[i],
-                                &vstar,
-                                |_| true,
-                            );
-                        if gamma > 0.0 {
-                            // Density term: compressed particles (S_i > A) get a larger pressure.
-                            source -=
-                                gamma * rho / (dt * dt) * g.volume * (s / g.area - 1.0).max(0.0);
-                        }
-                    } else {
-                        // Wall rows see only the fluid's motion: rigid wall-wall motion carries no volume change.
-                        source = rho / dt
-                            * method::divergence(&g, pairs, &pos[i], pos, &vstar[i], &vstar, |j| {
-                                kind[j].is_fluid()
-                            });
-                    }
-                    *d = diag;
-                    *b = -source;
-                    *end = start + k;
-                });
-        }
+                // Wall rows see only the fluid's motion: rigid wall-wall motion carries no volume change.
+                source = rho / dt
+                    * method::divergence(&g, pairs, &pos[i], pos, &vstar[i], &vstar, |j| {
+                        kind[j].is_fluid()
+                    });
+            }
+            *b = -source;
+            *share = surface / diag;
+            diag
+        });
+        let (mut rhs, surface_share): (Vec<f64>, Vec<f64>) = row_out.into_iter().unzip();
         let t3 = Instant::now();
         // Warm start: the last pressure, extrapolated linearly in time from the two last steps (the
         // pressure of a particle that just joined the solve is its last value, 0 for a fresh wall).
@@ -548,16 +517,8 @@ impl Simulation {
         // (zero mean) and the level fixed after the solve (below). The test is over all fluid rows at once,
         // so water in an open tank, which always has a free surface somewhere, is never touched; a closed
         // tank that also holds a separate body of water with a free surface is not handled.
-        // Free-surface share of a fluid row: its row sum (the term (p_i / R) max(A - S_i, 0)) over its
-        // diagonal; 0.3 and more at a real free surface.
-        // The scan stops at the first free-surface row, so an open tank pays for a few rows only.
-        let has_surface = unknown_rows
-            .iter()
-            .enumerate()
-            .filter(|(_, &r)| kind[rows[r as usize] as usize].is_fluid())
-            .any(|(u, _)| {
-                (a.diag[u] + a.val[a.start[u]..a.end[u]].iter().sum::<f64>()) / a.diag[u] >= 0.1
-            });
+        // The test reads each row's free-surface share (assembly, above); walls have none.
+        let has_surface = surface_share.iter().any(|&s| s >= 0.1);
         let near_closed = nu_count > 0 && !has_surface;
         if near_closed {
             let mb = rhs.iter().sum::<f64>() / nu_count as f64;
@@ -583,22 +544,24 @@ impl Simulation {
                         .iter()
                         .map(|&r| pos[rows[r as usize] as usize])
                         .collect();
+                    // The Galerkin products read full rows: the only use of them in a step.
+                    let full = up.to_full();
                     self.hierarchy = Some(CachedHierarchy {
-                        h: Hierarchy::new(&a, &at, g.spacing, &self.params.multigrid),
+                        h: Hierarchy::new(&full, &at, g.spacing, &self.params.multigrid),
                         key,
                         built: self.steps,
                     });
                 }
                 let h = &self.hierarchy.as_ref().expect("built above").h;
-                let mg = Multigrid::new(&a, h, self.params.multigrid);
-                solver::pcg_with(&a, &mg, &rhs, &mut x, tol, max_iter)
+                let mg = Multigrid::with_upper(&up, h, self.params.multigrid);
+                solver::pcg_with(&up, &mg, &rhs, &mut x, tol, max_iter)
             } else {
-                solver::pcg(&a, &rhs, &mut x, tol, max_iter)
+                solver::pcg_with(&up, &Jacobi::new(&up.diag), &rhs, &mut x, tol, max_iter)
             }
         };
         if self.record_system {
             self.last_system = Some(PressureSystem {
-                matrix: a.clone(),
+                matrix: up.to_full(),
                 rhs: rhs.clone(),
                 guess: guess.clone(),
                 positions: unknown_rows
@@ -624,7 +587,7 @@ impl Simulation {
                 x.iter_mut().for_each(|v| *v -= shift);
             }
         }
-        self.matrix = a;
+        self.upper = up;
         let t4 = Instant::now();
         if !stats.converged {
             return Err(SimError::SolverFailed {
@@ -948,8 +911,43 @@ impl Simulation {
 
 impl Simulation {
     /// The pressure matrix of the last step (rows: the unknowns in particle order).
-    pub fn pressure_matrix(&self) -> &SymMatrix {
-        &self.matrix
+    /// The last step's pressure matrix, both triangles (built from the stored upper triangle).
+    pub fn pressure_matrix(&self) -> SymMatrix {
+        self.upper.to_full()
+    }
+
+    /// The last step's pressure matrix with every row computed from its own pair list, both triangles:
+    /// it equals [`Self::pressure_matrix`] exactly when the pair lists are symmetric and dS_ij = dS_ji to
+    /// the bit, which is what assembling the upper triangle alone relies on (tests).
+    pub fn pressure_matrix_from_each_row(&self) -> SymMatrix {
+        let rows = &self.search.lists.rows;
+        let g = self.params.geometry;
+        let form = self.params.method.laplacian;
+        let (mut diag, mut offsets, mut col, mut val) =
+            (Vec::new(), vec![0], Vec::new(), Vec::new());
+        for (r, &i) in rows.iter().enumerate() {
+            let i = i as usize;
+            if self.unknown_of[i] == NONE {
+                continue;
+            }
+            let pairs = self.row_pairs(r);
+            let mut d = 0.0;
+            for q in pairs {
+                let ju = self.unknown_of[q.j as usize];
+                if ju != NONE {
+                    let w = g.kappa(form, q.inv_r) * q.ds;
+                    col.push(ju);
+                    val.push(-w);
+                    d += w;
+                }
+            }
+            if self.scene.particles.kind[i].is_fluid() {
+                d += method::free_surface_term(&g, method::coverage(pairs));
+            }
+            diag.push(d);
+            offsets.push(col.len());
+        }
+        SymMatrix::from_csr(diag, offsets, col, val)
     }
 }
 
@@ -986,10 +984,16 @@ z_m = [0.0, 0.2]
             let case = small_case(gate);
             let mut sim = Simulation::new(Params::from_case(&case), Scene::build(&case));
             let rep = sim.step().unwrap();
-            let a = sim.pressure_matrix();
+            let a = &sim.pressure_matrix();
             assert_eq!(a.n(), rep.unknowns);
             assert!(rep.active_walls > 0);
-            assert_eq!(a.asymmetry(), 0.0, "the matrix must be exactly symmetric");
+            // The solve assembles the upper triangle only; each row computed from its own pairs must give
+            // the same matrix, bit for bit.
+            let own = sim.pressure_matrix_from_each_row();
+            assert_eq!(own.asymmetry(), 0.0, "the matrix must be exactly symmetric");
+            let (sa, so) = (a.to_sprs(), own.to_sprs());
+            assert_eq!(sa.nnz(), so.nnz());
+            assert!(so.iter().all(|(v, (i, j))| sa.get(i, j) == Some(v)));
             assert!(a.diag.iter().all(|&d| d > 0.0));
             // Solve a right-hand side by CG and by a dense Cholesky factorisation.
             let n = a.n();

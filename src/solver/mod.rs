@@ -6,6 +6,7 @@
 use rayon::prelude::*;
 
 pub mod multigrid;
+pub mod upper;
 
 /// A symmetric matrix stored as its diagonal and its off-diagonal part (both triangles) in padded CSR
 /// form: row i's entries are `start[i]..end[i]` of `col` and `val` (rows may leave unused slots, so that
@@ -17,9 +18,6 @@ pub struct SymMatrix {
     pub end: Vec<usize>,
     pub col: Vec<u32>,
     pub val: Vec<f64>,
-    /// `val` in single precision, for the multigrid smoother; filled by an assembly that has the values
-    /// at hand (the pressure matrix's), else empty.
-    pub val32: Vec<f32>,
 }
 
 pub(crate) const CHUNK: usize = 1024;
@@ -72,7 +70,6 @@ impl SymMatrix {
             end,
             col,
             val,
-            val32: Vec::new(),
         }
     }
 
@@ -215,6 +212,39 @@ pub struct SolveStats {
     pub converged: bool,
 }
 
+/// A symmetric matrix as CG sees it: products only. [`SymMatrix`] multiplies its full rows;
+/// [`upper::UpperTriangle`] reads each off-diagonal entry once.
+pub trait SymOperator: Sync {
+    fn n(&self) -> usize;
+    fn mul(&self, x: &[f64], y: &mut [f64]);
+    /// y = A x, returning x . y.
+    fn mul_dot(&self, x: &[f64], y: &mut [f64]) -> f64;
+}
+
+impl SymOperator for SymMatrix {
+    fn n(&self) -> usize {
+        SymMatrix::n(self)
+    }
+    fn mul(&self, x: &[f64], y: &mut [f64]) {
+        SymMatrix::mul(self, x, y)
+    }
+    fn mul_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
+        SymMatrix::mul_dot(self, x, y)
+    }
+}
+
+impl SymOperator for upper::UpperTriangle {
+    fn n(&self) -> usize {
+        upper::UpperTriangle::n(self)
+    }
+    fn mul(&self, x: &[f64], y: &mut [f64]) {
+        upper::UpperTriangle::mul(self, x, y)
+    }
+    fn mul_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
+        upper::UpperTriangle::mul_dot(self, x, y)
+    }
+}
+
 /// M^-1 of preconditioned CG: a symmetric positive-definite approximation of A^-1, applied as z = M^-1 r.
 pub trait Preconditioner: Sync {
     fn apply(&self, r: &[f64], z: &mut [f64]);
@@ -226,9 +256,10 @@ pub struct Jacobi {
 }
 
 impl Jacobi {
-    pub fn new(a: &SymMatrix) -> Jacobi {
+    /// From the matrix's diagonal.
+    pub fn new(diag: &[f64]) -> Jacobi {
         Jacobi {
-            inv_d: inverse_diagonal(a),
+            inv_d: inverse_diagonal(diag),
         }
     }
 }
@@ -244,9 +275,8 @@ impl Preconditioner for Jacobi {
 }
 
 /// 1 / A_ii (1 where a diagonal is not positive, which leaves such a row unscaled).
-pub(crate) fn inverse_diagonal(a: &SymMatrix) -> Vec<f64> {
-    a.diag
-        .par_iter()
+pub(crate) fn inverse_diagonal(diag: &[f64]) -> Vec<f64> {
+    diag.par_iter()
         .map(|&d| if d > 0.0 { 1.0 / d } else { 1.0 })
         .collect()
 }
@@ -254,13 +284,13 @@ pub(crate) fn inverse_diagonal(a: &SymMatrix) -> Vec<f64> {
 /// Solves A x = b by Jacobi-preconditioned CG from the initial guess in `x`, until the relative residual
 /// falls to `tol` or `max_iter` iterations.
 pub fn pcg(a: &SymMatrix, b: &[f64], x: &mut [f64], tol: f64, max_iter: usize) -> SolveStats {
-    pcg_with(a, &Jacobi::new(a), b, x, tol, max_iter)
+    pcg_with(a, &Jacobi::new(&a.diag), b, x, tol, max_iter)
 }
 
 /// Solves A x = b by CG preconditioned with `m`, from the initial guess in `x`, until the relative residual
 /// ||b - A x|| / ||b|| falls to `tol` or `max_iter` iterations.
 pub fn pcg_with(
-    a: &SymMatrix,
+    a: &dyn SymOperator,
     m: &dyn Preconditioner,
     b: &[f64],
     x: &mut [f64],

@@ -13,9 +13,8 @@
 //! matrices almost as dense per row as the fine one, but each level has an eighth of the rows, so a
 //! V-cycle costs little more than its fine-level sweeps.
 
-use super::{
-    for_chunks, inverse_diagonal, sparse_dot, Preconditioner, SymMatrix, MATRIX_ROWS, VECTOR,
-};
+use super::upper::UpperTriangle;
+use super::{for_chunks, inverse_diagonal, Preconditioner, SymMatrix, VECTOR};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -187,39 +186,6 @@ impl Transfer {
     }
 }
 
-/// The fine matrix with single-precision off-diagonal values, for the smoother and the residual inside the
-/// V-cycle: the mat-vec is bound by memory traffic, and fewer bytes per entry make it faster. CG itself
-/// keeps the double-precision matrix, so the solution is that of the assembled system to the solver's
-/// tolerance; a preconditioner only has to be symmetric and close to A^-1 (each value is rounded the same
-/// way in both triangles, so the copy stays exactly symmetric). The values are the matrix's own `val32`
-/// when its assembly filled them, else converted here.
-struct SingleMatrix<'a> {
-    a: &'a SymMatrix,
-    val: std::borrow::Cow<'a, [f32]>,
-}
-
-impl<'a> SingleMatrix<'a> {
-    fn new(a: &'a SymMatrix) -> SingleMatrix<'a> {
-        let val = if a.val32.len() == a.val.len() {
-            std::borrow::Cow::Borrowed(&a.val32[..])
-        } else {
-            std::borrow::Cow::Owned(a.val.par_iter().map(|&v| v as f32).collect())
-        };
-        SingleMatrix { a, val }
-    }
-
-    fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
-        let a = self.a;
-        for_chunks(r, MATRIX_ROWS, |base, rs| {
-            for (k, ri) in rs.iter_mut().enumerate() {
-                let i = base + k;
-                let (s, e) = (a.start[i], a.end[i]);
-                *ri = b[i] - a.diag[i] * x[i] - sparse_dot(&a.col[s..e], &self.val[s..e], x);
-            }
-        });
-    }
-}
-
 /// The coarse levels of the multigrid: the aggregates, the Galerkin matrices and the coarsest level's
 /// Cholesky factor. They depend on the fine matrix only through the Galerkin products, so a hierarchy built
 /// from one step's matrix, with the smoother on the current fine matrix, is still a symmetric
@@ -277,7 +243,7 @@ impl Hierarchy {
                 break;
             }
             let ac = t.galerkin(level);
-            inv_d.push(inverse_diagonal(&ac));
+            inv_d.push(inverse_diagonal(&ac.diag));
             coarse.push(ac);
             transfer.push(t);
             keys = ckeys
@@ -314,11 +280,16 @@ impl Hierarchy {
     }
 }
 
+/// The fine matrix of a [`Multigrid`]: the caller's upper triangle, or one made from full rows.
+enum Fine<'a> {
+    Borrowed(&'a UpperTriangle),
+    Owned(Box<UpperTriangle>),
+}
+
 /// One application of the multigrid: the current fine matrix with a [`Hierarchy`] of coarse levels.
 pub struct Multigrid<'a> {
-    fine: &'a SymMatrix,
-    /// `fine` in single precision (see [`SingleMatrix`]).
-    fine_single: SingleMatrix<'a>,
+    /// The fine level's smoother and residual read each off-diagonal entry once (`super::upper`).
+    fine: Fine<'a>,
     fine_inv_d: Vec<f64>,
     h: &'a Hierarchy,
     opts: MultigridOptions,
@@ -327,18 +298,42 @@ pub struct Multigrid<'a> {
 impl<'a> Multigrid<'a> {
     /// The preconditioner for `a` with coarse levels `h` (built for `a` or for an earlier matrix of the same
     /// unknowns).
-    pub fn new(a: &'a SymMatrix, h: &'a Hierarchy, opts: MultigridOptions) -> Multigrid<'a> {
+    pub fn new(a: &SymMatrix, h: &'a Hierarchy, opts: MultigridOptions) -> Multigrid<'a> {
+        Self::build(Fine::Owned(Box::new(UpperTriangle::new(a))), h, opts)
+    }
+
+    /// The same for a fine matrix given by its upper triangle (the time loop's assembly writes it).
+    pub fn with_upper(
+        a: &'a UpperTriangle,
+        h: &'a Hierarchy,
+        opts: MultigridOptions,
+    ) -> Multigrid<'a> {
+        Self::build(Fine::Borrowed(a), h, opts)
+    }
+
+    fn build(fine: Fine<'a>, h: &'a Hierarchy, opts: MultigridOptions) -> Multigrid<'a> {
+        let f = match &fine {
+            Fine::Borrowed(u) => *u,
+            Fine::Owned(u) => &**u,
+        };
         assert_eq!(
             h.fine_len,
-            a.n(),
+            f.n(),
             "the hierarchy was built for other unknowns"
         );
+        let fine_inv_d = inverse_diagonal(&f.diag);
         Multigrid {
-            fine: a,
-            fine_single: SingleMatrix::new(a),
-            fine_inv_d: inverse_diagonal(a),
+            fine,
+            fine_inv_d,
             h,
             opts,
+        }
+    }
+
+    fn fine(&self) -> &UpperTriangle {
+        match &self.fine {
+            Fine::Borrowed(u) => u,
+            Fine::Owned(u) => u,
         }
     }
 
@@ -349,17 +344,18 @@ impl<'a> Multigrid<'a> {
 
     /// Unknowns per level, finest first.
     pub fn sizes(&self) -> Vec<usize> {
-        std::iter::once(self.fine.n())
+        std::iter::once(self.fine().n())
             .chain(self.h.coarse.iter().map(SymMatrix::n))
             .collect()
     }
 
-    /// Stored entries of all levels over those of the finest (the operator complexity).
+    /// Stored entries of all levels over those of the finest (the operator complexity), counting both
+    /// triangles.
     pub fn operator_complexity(&self) -> f64 {
         let nnz = |m: &SymMatrix| -> usize {
             m.n() + (0..m.n()).map(|i| m.end[i] - m.start[i]).sum::<usize>()
         };
-        let fine = nnz(self.fine) as f64;
+        let fine = (self.fine().n() + 2 * self.fine().nnz()) as f64;
         (fine + self.h.coarse.iter().map(nnz).sum::<usize>() as f64) / fine
     }
 
@@ -371,10 +367,10 @@ impl<'a> Multigrid<'a> {
         }
     }
 
-    /// r = b - A x on `level` (the finest in single precision).
+    /// r = b - A x on `level`.
     fn residual(&self, level: usize, b: &[f64], x: &[f64], r: &mut [f64]) {
         if level == 0 {
-            self.fine_single.residual(b, x, r)
+            self.fine().residual(b, x, r)
         } else {
             self.h.coarse[level - 1].residual(b, x, r)
         }

@@ -1,0 +1,353 @@
+//! The strict upper triangle of a [`SymMatrix`], each off-diagonal entry stored once.
+//!
+//! A product with the full rows reads every value twice (a_ij in row i and again in row j); the pressure
+//! matrix of a 3D case has about 105 entries per row, 19 MB in X4, which with the rest of a step's data
+//! does not stay in the processor's last-level cache (32 MB here) over the three products of a CG
+//! iteration. Here a product reads a_ij once and applies it to both rows: y_i += a_ij x_j and y_j += a_ij x_i. The rows are split into a fixed
+//! number of blocks, balanced by entries; each block adds its transposed products into its own buffer, and
+//! the buffers are added in block order, so the result does not depend on the number of threads.
+
+use super::{for_chunks, SymMatrix, MATRIX_ROWS};
+use crate::neighbours::split_ranges;
+use rayon::prelude::*;
+use std::sync::Mutex;
+
+/// Blocks of rows of a product on systems of at least [`MATRIX_ROWS`] rows (smaller ones have one).
+/// Fixed, not the number of threads, so that results do not depend on the machine.
+const BLOCKS: usize = 4;
+
+/// One block of rows lo..hi, with its own compact storage: the time loop fills the blocks in parallel,
+/// each on its own, so that no pass over the rows is needed to place them.
+#[derive(Debug, Default)]
+struct Block {
+    lo: usize,
+    hi: usize,
+    /// Row lo + k is `offsets[k]..offsets[k + 1]` of `col` and `val`.
+    offsets: Vec<usize>,
+    col: Vec<u32>,
+    val: Vec<f64>,
+    /// 1 + the largest column of the block (at least hi): its products reach rows hi..reach below it.
+    reach: usize,
+}
+
+/// The strict upper triangle (j > i) of a symmetric matrix with its diagonal, in row blocks.
+#[derive(Debug, Default)]
+pub struct UpperTriangle {
+    pub diag: Vec<f64>,
+    blocks: Vec<Block>,
+    /// Per block, the products that land on rows hi..reach, kept between calls.
+    scratch: Mutex<Vec<Vec<f64>>>,
+}
+
+/// Where [`UpperTriangle::assemble`]'s row function writes a row's upper entries.
+pub struct RowEntries<'a> {
+    col: &'a mut Vec<u32>,
+    val: &'a mut Vec<f64>,
+}
+
+impl RowEntries<'_> {
+    /// Appends A_ij for some j > i (each j once).
+    #[inline]
+    pub fn push(&mut self, j: u32, v: f64) {
+        self.col.push(j);
+        self.val.push(v);
+    }
+}
+
+impl UpperTriangle {
+    /// Fills the matrix of `n` rows: `row(i, entries, out_i)` appends row i's upper entries, fills the
+    /// caller's per-row output `out[i]`, and returns A_ii. Blocks of rows run in parallel; the storage of
+    /// the previous matrix is reused.
+    pub fn assemble<T: Send>(
+        &mut self,
+        n: usize,
+        out: &mut [T],
+        row: impl Fn(usize, &mut RowEntries, &mut T) -> f64 + Sync,
+    ) {
+        assert_eq!(out.len(), n, "one output per row");
+        let nb = if n < MATRIX_ROWS { 1 } else { BLOCKS };
+        self.blocks.resize_with(nb, Block::default);
+        self.blocks.truncate(nb);
+        self.diag.resize(n, 0.0);
+        let bounds: Vec<(usize, usize)> = (0..nb).map(|b| (n * b / nb, n * (b + 1) / nb)).collect();
+        let diags = split_ranges(&mut self.diag, bounds.iter().copied());
+        let outs = split_ranges(out, bounds.iter().copied());
+        self.blocks
+            .par_iter_mut()
+            .zip(diags.into_par_iter().zip(outs.into_par_iter()))
+            .zip(bounds.par_iter())
+            .for_each(|((blk, (ds, os)), &(lo, hi))| {
+                blk.lo = lo;
+                blk.hi = hi;
+                blk.offsets.clear();
+                blk.col.clear();
+                blk.val.clear();
+                blk.offsets.push(0);
+                let mut entries = RowEntries {
+                    col: &mut blk.col,
+                    val: &mut blk.val,
+                };
+                for (k, (d, o)) in ds.iter_mut().zip(os.iter_mut()).enumerate() {
+                    *d = row(lo + k, &mut entries, o);
+                    blk.offsets.push(entries.col.len());
+                }
+                blk.reach = blk
+                    .col
+                    .iter()
+                    .map(|&j| j as usize + 1)
+                    .max()
+                    .unwrap_or(hi)
+                    .max(hi);
+            });
+    }
+
+    /// The upper triangle of `a` (whose rows hold both triangles).
+    pub fn new(a: &SymMatrix) -> UpperTriangle {
+        let mut u = UpperTriangle::default();
+        let mut none = vec![(); a.n()];
+        u.assemble(a.n(), &mut none, |i, e, _| {
+            for (&j, &v) in a.col[a.start[i]..a.end[i]]
+                .iter()
+                .zip(&a.val[a.start[i]..a.end[i]])
+            {
+                if j as usize > i {
+                    e.push(j, v);
+                }
+            }
+            a.diag[i]
+        });
+        u
+    }
+
+    pub fn n(&self) -> usize {
+        self.diag.len()
+    }
+
+    /// Stored entries (the strict upper triangle).
+    pub fn nnz(&self) -> usize {
+        self.blocks.iter().map(|b| b.col.len()).sum()
+    }
+
+    /// Row i's upper entries (columns, values).
+    fn row(&self, i: usize) -> (&[u32], &[f64]) {
+        let b = self
+            .blocks
+            .iter()
+            .find(|b| i >= b.lo && i < b.hi)
+            .expect("row in range");
+        let (s, e) = (b.offsets[i - b.lo], b.offsets[i - b.lo + 1]);
+        (&b.col[s..e], &b.val[s..e])
+    }
+
+    /// The matrix with both triangles in each row (compact CSR; in each row the lower entries first, by
+    /// column, then the upper ones in stored order), for the multigrid's Galerkin products and for tests.
+    pub fn to_full(&self) -> SymMatrix {
+        let n = self.n();
+        let mut lower = vec![0usize; n];
+        for b in &self.blocks {
+            for &j in &b.col {
+                lower[j as usize] += 1;
+            }
+        }
+        let mut offsets = Vec::with_capacity(n + 1);
+        offsets.push(0);
+        for i in 0..n {
+            let len = lower[i] + self.row(i).0.len();
+            offsets.push(offsets[i] + len);
+        }
+        let nnz = offsets[n];
+        let (mut col, mut val) = (vec![0u32; nnz], vec![0.0; nnz]);
+        let mut cursor: Vec<usize> = offsets[..n].to_vec();
+        for i in 0..n {
+            let (cs, vs) = self.row(i);
+            for (&j, &v) in cs.iter().zip(vs) {
+                let j = j as usize;
+                col[cursor[j]] = i as u32;
+                val[cursor[j]] = v;
+                cursor[j] += 1;
+            }
+        }
+        for (i, &at) in cursor.iter().enumerate() {
+            let (cs, vs) = self.row(i);
+            col[at..at + cs.len()].copy_from_slice(cs);
+            val[at..at + vs.len()].copy_from_slice(vs);
+        }
+        SymMatrix::from_csr(self.diag.clone(), offsets, col, val)
+    }
+
+    /// y = A x.
+    pub fn mul(&self, x: &[f64], y: &mut [f64]) {
+        let diag = &self.diag;
+        let mut bufs = std::mem::take(&mut *self.scratch.lock().unwrap_or_else(|e| e.into_inner()));
+        bufs.resize_with(self.blocks.len(), Vec::new);
+        // 1. Each block: its rows' products into its slice of y, the transposed products that land on its
+        //    own rows there too, those below it into its buffer (rows hi..reach). Two partial sums per row,
+        //    as in `sparse_dot`.
+        let run = |(ys, buf, blk): (&mut [f64], &mut Vec<f64>, &Block)| {
+            let (lo, hi) = (blk.lo, blk.hi);
+            buf.clear();
+            buf.resize(blk.reach - hi, 0.0);
+            ys.iter_mut().for_each(|v| *v = 0.0);
+            for i in lo..hi {
+                let (s, e) = (blk.offsets[i - lo], blk.offsets[i - lo + 1]);
+                let xi = x[i];
+                let mut own = [0.0f64; 2];
+                let (cs, vs) = (&blk.col[s..e], &blk.val[s..e]);
+                let mut add = |j: usize, v: f64| {
+                    if j < hi {
+                        ys[j - lo] += v * xi;
+                    } else {
+                        buf[j - hi] += v * xi;
+                    }
+                };
+                let mut c2 = cs.chunks_exact(2);
+                let mut v2 = vs.chunks_exact(2);
+                for (c, v) in (&mut c2).zip(&mut v2) {
+                    let (j0, j1) = (c[0] as usize, c[1] as usize);
+                    own[0] += v[0] * x[j0];
+                    own[1] += v[1] * x[j1];
+                    add(j0, v[0]);
+                    add(j1, v[1]);
+                }
+                let mut tail = 0.0;
+                for (&j, &v) in c2.remainder().iter().zip(v2.remainder()) {
+                    tail += v * x[j as usize];
+                    add(j as usize, v);
+                }
+                ys[i - lo] += diag[i] * xi + (own[0] + own[1] + tail);
+            }
+        };
+        let slices = split_ranges(y, self.blocks.iter().map(|b| (b.lo, b.hi)));
+        if self.blocks.len() == 1 {
+            slices
+                .into_iter()
+                .zip(bufs.iter_mut())
+                .zip(&self.blocks)
+                .for_each(|((ys, buf), blk)| run((ys, buf, blk)));
+        } else {
+            slices
+                .into_par_iter()
+                .zip(bufs.par_iter_mut())
+                .zip(self.blocks.par_iter())
+                .for_each(|((ys, buf), blk)| run((ys, buf, blk)));
+        }
+        // 2. y_i += the buffers of the blocks above row i that reach it, in block order.
+        for (b, blk) in self.blocks.iter().enumerate() {
+            let buf = &bufs[b];
+            if !buf.is_empty() {
+                let target = &mut y[blk.hi..blk.reach];
+                for_chunks(target, MATRIX_ROWS, |base, ts| {
+                    for (k, t) in ts.iter_mut().enumerate() {
+                        *t += buf[base + k];
+                    }
+                });
+            }
+        }
+        *self.scratch.lock().unwrap_or_else(|e| e.into_inner()) = bufs;
+    }
+
+    /// y = A x, returning x . y.
+    pub fn mul_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
+        self.mul(x, y);
+        super::dot(x, y)
+    }
+
+    /// r = b - A x.
+    pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
+        self.mul(x, r);
+        for_chunks(r, super::VECTOR, |base, rs| {
+            for (k, rk) in rs.iter_mut().enumerate() {
+                *rk = b[base + k] - *rk;
+            }
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A random symmetric matrix with full rows in shuffled column order and padded slots.
+    fn random_symmetric(n: usize, per_row: usize) -> SymMatrix {
+        let mut s = 0x9E3779B97F4A7C15u64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let mut rows: Vec<Vec<(u32, f64)>> = vec![Vec::new(); n];
+        for i in 0..n {
+            for _ in 0..per_row / 2 {
+                // Banded like a space-filling-curve order, with some far entries.
+                let far = next() % 10 == 0;
+                let off = if far {
+                    next() as usize % n
+                } else {
+                    1 + next() as usize % 300
+                };
+                let j = (i + off) % n;
+                if j == i || rows[i].iter().any(|&(c, _)| c as usize == j) {
+                    continue;
+                }
+                let v = -((next() % 1000) as f64 + 1.0) / 1000.0;
+                rows[i].push((j as u32, v));
+                rows[j].push((i as u32, v));
+            }
+        }
+        let mut offsets = vec![0];
+        let (mut col, mut val, mut diag) = (Vec::new(), Vec::new(), Vec::new());
+        for r in &mut rows {
+            r.sort_by_key(|&(c, _)| (c as u64).wrapping_mul(2654435761) % 97);
+            diag.push(1.0 - r.iter().map(|&(_, v)| v).sum::<f64>());
+            for &(c, v) in r.iter() {
+                col.push(c);
+                val.push(v);
+            }
+            offsets.push(col.len());
+        }
+        SymMatrix::from_csr(diag, offsets, col, val)
+    }
+
+    #[test]
+    fn product_equals_the_full_rows_product() {
+        for (n, per_row) in [(300, 20), (20_000, 40)] {
+            let a = random_symmetric(n, per_row);
+            let u = UpperTriangle::new(&a);
+            assert_eq!(
+                2 * u.nnz(),
+                a.end
+                    .iter()
+                    .zip(&a.start)
+                    .map(|(e, s)| e - s)
+                    .sum::<usize>()
+            );
+            if n >= MATRIX_ROWS {
+                assert_eq!(u.blocks.len(), BLOCKS);
+                assert!(
+                    u.blocks[..BLOCKS - 1].iter().all(|b| b.reach > b.hi),
+                    "every block but the last reaches below"
+                );
+            }
+            // Back to full rows: the same matrix.
+            let back = u.to_full();
+            let (sa, sb) = (a.to_sprs(), back.to_sprs());
+            assert_eq!(sa.nnz(), sb.nnz());
+            assert!(sa.iter().all(|(v, (i, j))| sb.get(i, j) == Some(v)));
+            let x: Vec<f64> = (0..n)
+                .map(|i| ((i * 7919) % 1009) as f64 / 1009.0 - 0.5)
+                .collect();
+            let mut want = vec![0.0; n];
+            a.mul(&x, &mut want);
+            let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let mut y = vec![f64::NAN; n];
+            u.mul(&x, &mut y);
+            let err = (0..n).map(|i| (y[i] - want[i]).abs()).fold(0.0, f64::max);
+            assert!(err <= 1e-13 * scale, "n = {n}: error {err}, scale {scale}");
+            // The second call reuses the buffers and gives the same bits.
+            let mut y2 = vec![0.0; n];
+            u.mul(&x, &mut y2);
+            assert_eq!(y, y2);
+        }
+    }
+}
