@@ -146,21 +146,20 @@ impl SymMatrix {
 }
 
 /// sum_k val[k] x[col[k]], with four partial sums: a single running sum would make each entry wait for
-/// the previous multiply-add, and the mat-vec is the solver's inner loop. `V` is f64 for the matrix and
-/// f32 for the multigrid's copy of it.
+/// the previous multiply-add (the coarse levels' products; the fine level's are in [`upper`]).
 #[inline]
-pub(crate) fn sparse_dot<V: Copy + Into<f64>>(col: &[u32], val: &[V], x: &[f64]) -> f64 {
+pub(crate) fn sparse_dot(col: &[u32], val: &[f64], x: &[f64]) -> f64 {
     let mut acc = [0.0f64; 4];
     let mut cs = col.chunks_exact(4);
     let mut vs = val.chunks_exact(4);
     for (c4, v4) in (&mut cs).zip(&mut vs) {
         for l in 0..4 {
-            acc[l] += v4[l].into() * x[c4[l] as usize];
+            acc[l] += v4[l] * x[c4[l] as usize];
         }
     }
     let mut tail = 0.0;
     for (c, v) in cs.remainder().iter().zip(vs.remainder()) {
-        tail += (*v).into() * x[*c as usize];
+        tail += *v * x[*c as usize];
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
