@@ -161,6 +161,27 @@ fn main() -> anyhow::Result<()> {
             MultigridOptions { sweeps: 2, ..base },
         ),
         (
+            "multigrid, smoother keeps all",
+            MultigridOptions {
+                smoother_drop: 0.0,
+                ..base
+            },
+        ),
+        (
+            "multigrid, smoother drop 0.003",
+            MultigridOptions {
+                smoother_drop: 0.003,
+                ..base
+            },
+        ),
+        (
+            "multigrid, smoother drop 0.03",
+            MultigridOptions {
+                smoother_drop: 0.03,
+                ..base
+            },
+        ),
+        (
             "multigrid, cells of 3 D",
             MultigridOptions {
                 cell_over_spacing: 3.0,
@@ -230,9 +251,10 @@ fn main() -> anyhow::Result<()> {
                     let mg = Multigrid::with_upper(&u, &h, *o);
                     let setup = t0.elapsed().as_secs_f64();
                     let info = format!(
-                        " levels {:?} complexity {:.2}",
+                        " levels {:?} complexity {:.2} smoother reads {:.0} %",
                         mg.sizes(),
-                        mg.operator_complexity()
+                        mg.operator_complexity(),
+                        100.0 * mg.smoother_share(u.nnz())
                     );
                     (pcg_with(&u, &mg, &s.rhs, &mut x, tol, 5000), setup, info)
                 }

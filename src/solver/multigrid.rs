@@ -36,6 +36,13 @@ pub struct MultigridOptions {
     /// smooth errors (an aggregate's value is flat where the error slopes), and a factor above 1 makes up
     /// part of it (Vanek, Mandel & Brezina 1996; Notay 2010).
     pub coarse_scale: f64,
+    /// The fine-level smoother leaves out the entries |A_ij| < smoother_drop sqrt(A_ii A_jj) (0 keeps
+    /// all). The method's wide stencil has about 105 entries per row in 3D, most of them far pairs of small
+    /// weight: at 0.01 the smoother keeps about the 26 nearest (17 % of the entries of X4) and CG needs
+    /// a few more iterations, each much cheaper (`examples/bench_solver.rs`). The cycle stays symmetric,
+    /// and positive definite because the smoother's matrix keeps the diagonal and drops only off-diagonal
+    /// entries of a diagonally dominant matrix (Gershgorin: lambda_max(D^-1 A') <= 2 for omega = 1).
+    pub smoother_drop: f64,
     /// The time loop keeps the coarse levels for up to this many steps while the unknowns stay the same
     /// particles in the same order (1: rebuilt every step). See [`Hierarchy`].
     pub reuse_steps: u64,
@@ -49,6 +56,7 @@ impl Default for MultigridOptions {
             jacobi_weight: 1.0,
             coarsest_size: 100,
             coarse_scale: 1.6,
+            smoother_drop: 0.01,
             reuse_steps: 10,
         }
     }
@@ -194,6 +202,8 @@ impl Transfer {
 /// particles move (`MultigridOptions::reuse_steps`).
 pub struct Hierarchy {
     fine_len: usize,
+    /// Stored entries of the fine matrix it was built for, diagonal included.
+    fine_nnz: usize,
     /// A_1 .. A_L.
     coarse: Vec<SymMatrix>,
     /// 1 / diag of A_1 .. A_L.
@@ -267,6 +277,7 @@ impl Hierarchy {
         };
         Hierarchy {
             fine_len: a.n(),
+            fine_nnz: a.n() + (0..a.n()).map(|i| a.end[i] - a.start[i]).sum::<usize>(),
             coarse,
             inv_d,
             transfer,
@@ -299,7 +310,11 @@ impl<'a> Multigrid<'a> {
     /// The preconditioner for `a` with coarse levels `h` (built for `a` or for an earlier matrix of the same
     /// unknowns).
     pub fn new(a: &SymMatrix, h: &'a Hierarchy, opts: MultigridOptions) -> Multigrid<'a> {
-        Self::build(Fine::Owned(Box::new(UpperTriangle::new(a))), h, opts)
+        let mut u = UpperTriangle::new(a);
+        if opts.smoother_drop > 0.0 {
+            u = u.without_small(opts.smoother_drop);
+        }
+        Self::build(Fine::Owned(Box::new(u)), h, opts)
     }
 
     /// The same for a fine matrix given by its upper triangle (the time loop's assembly writes it).
@@ -308,7 +323,15 @@ impl<'a> Multigrid<'a> {
         h: &'a Hierarchy,
         opts: MultigridOptions,
     ) -> Multigrid<'a> {
-        Self::build(Fine::Borrowed(a), h, opts)
+        if opts.smoother_drop > 0.0 {
+            Self::build(
+                Fine::Owned(Box::new(a.without_small(opts.smoother_drop))),
+                h,
+                opts,
+            )
+        } else {
+            Self::build(Fine::Borrowed(a), h, opts)
+        }
     }
 
     fn build(fine: Fine<'a>, h: &'a Hierarchy, opts: MultigridOptions) -> Multigrid<'a> {
@@ -337,6 +360,12 @@ impl<'a> Multigrid<'a> {
         }
     }
 
+    /// Share of the fine matrix's off-diagonal entries that the smoother reads
+    /// ([`MultigridOptions::smoother_drop`]), given the fine matrix's own count.
+    pub fn smoother_share(&self, fine_upper_entries: usize) -> f64 {
+        self.fine().nnz() as f64 / fine_upper_entries.max(1) as f64
+    }
+
     /// Number of levels, the finest included.
     pub fn levels(&self) -> usize {
         self.h.coarse.len() + 1
@@ -350,12 +379,12 @@ impl<'a> Multigrid<'a> {
     }
 
     /// Stored entries of all levels over those of the finest (the operator complexity), counting both
-    /// triangles.
+    /// triangles; the fine level's as assembled, before the smoother's drop.
     pub fn operator_complexity(&self) -> f64 {
         let nnz = |m: &SymMatrix| -> usize {
             m.n() + (0..m.n()).map(|i| m.end[i] - m.start[i]).sum::<usize>()
         };
-        let fine = (self.fine().n() + 2 * self.fine().nnz()) as f64;
+        let fine = self.h.fine_nnz as f64;
         (fine + self.h.coarse.iter().map(nnz).sum::<usize>() as f64) / fine
     }
 

@@ -123,6 +123,45 @@ impl UpperTriangle {
         self.diag.len()
     }
 
+    /// The same matrix without the entries |A_ij| < theta sqrt(A_ii A_jj) (the diagonal kept), for a
+    /// smoother: the far pairs of the method's wide stencil carry small weights.
+    pub fn without_small(&self, theta: f64) -> UpperTriangle {
+        let d = &self.diag;
+        let blocks = self
+            .blocks
+            .par_iter()
+            .map(|b| {
+                let mut out = Block {
+                    lo: b.lo,
+                    hi: b.hi,
+                    offsets: Vec::with_capacity(b.offsets.len()),
+                    col: Vec::with_capacity(b.col.len() / 4),
+                    val: Vec::with_capacity(b.col.len() / 4),
+                    reach: b.hi,
+                };
+                out.offsets.push(0);
+                for i in b.lo..b.hi {
+                    let (s, e) = (b.offsets[i - b.lo], b.offsets[i - b.lo + 1]);
+                    let keep = theta * theta * d[i];
+                    for (&j, &v) in b.col[s..e].iter().zip(&b.val[s..e]) {
+                        if v * v >= keep * d[j as usize] {
+                            out.col.push(j);
+                            out.val.push(v);
+                            out.reach = out.reach.max(j as usize + 1);
+                        }
+                    }
+                    out.offsets.push(out.col.len());
+                }
+                out
+            })
+            .collect();
+        UpperTriangle {
+            diag: self.diag.clone(),
+            blocks,
+            scratch: Mutex::new(Vec::new()),
+        }
+    }
+
     /// Stored entries (the strict upper triangle).
     pub fn nnz(&self) -> usize {
         self.blocks.iter().map(|b| b.col.len()).sum()
@@ -349,5 +388,26 @@ mod tests {
             u.mul(&x, &mut y2);
             assert_eq!(y, y2);
         }
+    }
+
+    #[test]
+    fn dropping_small_entries_keeps_the_large_ones_of_both_triangles() {
+        let a = random_symmetric(20_000, 40);
+        let theta = 0.02;
+        let kept = UpperTriangle::new(&a).without_small(theta).to_full();
+        let (full, k) = (a.to_sprs(), kept.to_sprs());
+        let big = |v: f64, i: usize, j: usize| v * v >= theta * theta * a.diag[i] * a.diag[j];
+        let want = full
+            .iter()
+            .filter(|&(&v, (i, j))| i == j || big(v, i, j))
+            .count();
+        assert!(
+            want < full.nnz() && want > a.n(),
+            "the test must drop some and keep some"
+        );
+        assert_eq!(k.nnz(), want);
+        assert!(k
+            .iter()
+            .all(|(&v, (i, j))| full.get(i, j) == Some(&v) && (i == j || big(v, i, j))));
     }
 }
