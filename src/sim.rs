@@ -358,6 +358,30 @@ impl Simulation {
         &self.pairs[s..s + self.npairs[r] as usize]
     }
 
+    /// Row `r` of the pressure matrix -L (eq. 6): `entry(j_u, A_ij)` for each pair with an unknown, and
+    /// the diagonal, the free-surface term (fluid rows; 0 for walls) and the coverage S_i it came from.
+    /// Pairs with inactive walls carry no flux (Neumann, METHOD.md section 7).
+    fn matrix_row(&self, r: usize, mut entry: impl FnMut(u32, f64)) -> (f64, f64, f64) {
+        let g = &self.params.geometry;
+        let form = self.params.method.laplacian;
+        let pairs = self.row_pairs(r);
+        let mut diag = 0.0;
+        for q in pairs {
+            let ju = self.unknown_of[q.j as usize];
+            if ju != NONE {
+                let w = g.kappa(form, q.inv_r) * q.ds;
+                entry(ju, -w);
+                diag += w;
+            }
+        }
+        let (mut surface, mut coverage) = (0.0, 0.0);
+        if self.scene.particles.kind[self.search.lists.rows[r] as usize].is_fluid() {
+            coverage = method::coverage(pairs);
+            surface = method::free_surface_term(g, coverage);
+        }
+        (diag + surface, surface, coverage)
+    }
+
     /// Advances one step. On error the state is that of the start of the failed step's update (no
     /// non-finite value is written back into the particles).
     pub fn step(&mut self) -> Result<StepReport, SimError> {
@@ -440,9 +464,7 @@ impl Simulation {
         }
 
         // 2. Pressure: -L(p) = -(rho/dt) D(v*) for fluid and active walls (eq. 6, METHOD.md section 4).
-        let form = self.params.method.laplacian;
         let gamma = self.params.method.density_correction;
-        let unknown_of = &self.unknown_of;
         // The matrix is assembled as its upper triangle, each entry once (solver::upper), in row blocks
         // of their own compact storage, reused from step to step (the largest allocation of the step).
         // Per row: the source b_u and the free-surface share, the row sum (the term
@@ -454,25 +476,13 @@ impl Simulation {
             let i = rows[r] as usize;
             let me = me as u32;
             let pairs = self.row_pairs(r);
-            let fluid = kind[i].is_fluid();
-            let mut diag = 0.0;
-            for q in pairs {
-                let ju = unknown_of[q.j as usize];
-                if ju == NONE {
-                    continue; // inactive wall: no flux (Neumann), METHOD.md section 7
-                }
-                let w = g.kappa(form, q.inv_r) * q.ds;
+            let (diag, surface, s) = self.matrix_row(r, |ju, v| {
                 if ju > me {
-                    entries.push(ju, -w);
+                    entries.push(ju, v);
                 }
-                diag += w;
-            }
-            let mut surface = 0.0;
+            });
             let mut source;
-            if fluid {
-                let s = method::coverage(pairs);
-                surface = method::free_surface_term(&g, s);
-                diag += surface;
+            if kind[i].is_fluid() {
                 source = rho / dt
                     * method::divergence(&g, pairs, &pos[i], pos, &vstar[i], &vstar, |_| true);
                 if gamma > 0.0 {
@@ -524,6 +534,12 @@ impl Simulation {
             let mb = rhs.iter().sum::<f64>() / nu_count as f64;
             rhs.iter_mut().for_each(|v| *v -= mb);
         }
+        let unknown_positions = || -> Vec<[f64; 3]> {
+            unknown_rows
+                .iter()
+                .map(|&r| pos[rows[r as usize] as usize])
+                .collect()
+        };
         let stats = {
             let (tol, max_iter) = (
                 self.params.solver.tolerance,
@@ -540,10 +556,7 @@ impl Simulation {
                     None => true,
                 };
                 if fresh {
-                    let at: Vec<[f64; 3]> = unknown_rows
-                        .iter()
-                        .map(|&r| pos[rows[r as usize] as usize])
-                        .collect();
+                    let at = unknown_positions();
                     // The Galerkin products read full rows: the only use of them in a step.
                     let full = up.to_full();
                     self.hierarchy = Some(CachedHierarchy {
@@ -564,10 +577,7 @@ impl Simulation {
                 matrix: up.to_full(),
                 rhs: rhs.clone(),
                 guess: guess.clone(),
-                positions: unknown_rows
-                    .iter()
-                    .map(|&r| pos[rows[r as usize] as usize])
-                    .collect(),
+                positions: unknown_positions(),
             });
         }
         if near_closed {
@@ -910,8 +920,8 @@ impl Simulation {
 }
 
 impl Simulation {
-    /// The pressure matrix of the last step (rows: the unknowns in particle order).
-    /// The last step's pressure matrix, both triangles (built from the stored upper triangle).
+    /// The last step's pressure matrix (rows: the unknowns in particle order), both triangles, built
+    /// from the stored upper triangle.
     pub fn pressure_matrix(&self) -> SymMatrix {
         self.upper.to_full()
     }
@@ -920,32 +930,17 @@ impl Simulation {
     /// it equals [`Self::pressure_matrix`] exactly when the pair lists are symmetric and dS_ij = dS_ji to
     /// the bit, which is what assembling the upper triangle alone relies on (tests).
     pub fn pressure_matrix_from_each_row(&self) -> SymMatrix {
-        let rows = &self.search.lists.rows;
-        let g = self.params.geometry;
-        let form = self.params.method.laplacian;
         let (mut diag, mut offsets, mut col, mut val) =
             (Vec::new(), vec![0], Vec::new(), Vec::new());
-        for (r, &i) in rows.iter().enumerate() {
-            let i = i as usize;
-            if self.unknown_of[i] == NONE {
-                continue;
-            }
-            let pairs = self.row_pairs(r);
-            let mut d = 0.0;
-            for q in pairs {
-                let ju = self.unknown_of[q.j as usize];
-                if ju != NONE {
-                    let w = g.kappa(form, q.inv_r) * q.ds;
+        for (r, &i) in self.search.lists.rows.iter().enumerate() {
+            if self.unknown_of[i as usize] != NONE {
+                let (d, _, _) = self.matrix_row(r, |ju, v| {
                     col.push(ju);
-                    val.push(-w);
-                    d += w;
-                }
+                    val.push(v);
+                });
+                diag.push(d);
+                offsets.push(col.len());
             }
-            if self.scene.particles.kind[i].is_fluid() {
-                d += method::free_surface_term(&g, method::coverage(pairs));
-            }
-            diag.push(d);
-            offsets.push(col.len());
         }
         SymMatrix::from_csr(diag, offsets, col, val)
     }
