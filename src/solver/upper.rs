@@ -1,11 +1,12 @@
 //! The strict upper triangle of a [`SymMatrix`], each off-diagonal entry stored once.
 //!
 //! A product with the full rows reads every value twice (a_ij in row i and again in row j); the pressure
-//! matrix of a 3D case has about 105 entries per row, 19 MB in X4, which with the rest of a step's data
-//! does not stay in the processor's last-level cache (32 MB here) over the three products of a CG
-//! iteration. Here a product reads a_ij once and applies it to both rows: y_i += a_ij x_j and y_j += a_ij x_i. The rows are split into a fixed
-//! number of blocks, balanced by entries; each block adds its transposed products into its own buffer, and
-//! the buffers are added in block order, so the result does not depend on the number of threads.
+//! matrix of a 3D case has about 105 entries per row. Here a product reads a_ij once and applies it to
+//! both rows: y_i += a_ij x_j and y_j += a_ij x_i. With the matrix in cache this is 10-25 % faster than
+//! the full rows, not twice: the product is bound by the gathers of x and the scattered adds
+//! (reports/performance/README.md). The rows are split into a fixed number of blocks of equal row counts;
+//! each block adds the transposed products that fall below its rows into its own buffer, and the buffers
+//! are added in block order, so the result does not depend on the number of threads.
 
 use super::{for_chunks, SymMatrix, MATRIX_ROWS};
 use crate::neighbours::split_ranges;
@@ -28,6 +29,19 @@ struct Block {
     val: Vec<f64>,
     /// 1 + the largest column of the block (at least hi): its products reach rows hi..reach below it.
     reach: usize,
+}
+
+impl Block {
+    /// Sets `reach` from the stored columns.
+    fn set_reach(&mut self) {
+        self.reach = self
+            .col
+            .iter()
+            .map(|&j| j as usize + 1)
+            .max()
+            .unwrap_or(0)
+            .max(self.hi);
+    }
 }
 
 /// The strict upper triangle (j > i) of a symmetric matrix with its diagonal, in row blocks.
@@ -91,13 +105,7 @@ impl UpperTriangle {
                     *d = row(lo + k, &mut entries, o);
                     blk.offsets.push(entries.col.len());
                 }
-                blk.reach = blk
-                    .col
-                    .iter()
-                    .map(|&j| j as usize + 1)
-                    .max()
-                    .unwrap_or(hi)
-                    .max(hi);
+                blk.set_reach();
             });
     }
 
@@ -137,7 +145,7 @@ impl UpperTriangle {
                     offsets: Vec::with_capacity(b.offsets.len()),
                     col: Vec::with_capacity(b.col.len() / 4),
                     val: Vec::with_capacity(b.col.len() / 4),
-                    reach: b.hi,
+                    reach: 0,
                 };
                 out.offsets.push(0);
                 for i in b.lo..b.hi {
@@ -147,11 +155,11 @@ impl UpperTriangle {
                         if v * v >= keep * d[j as usize] {
                             out.col.push(j);
                             out.val.push(v);
-                            out.reach = out.reach.max(j as usize + 1);
                         }
                     }
                     out.offsets.push(out.col.len());
                 }
+                out.set_reach();
                 out
             })
             .collect();
