@@ -234,11 +234,11 @@ fn main() -> anyhow::Result<()> {
             a.n(),
             nnz as f64 / a.n() as f64
         );
+        // As in the time loop: CG and the smoother read the upper triangle (written by the assembly
+        // there, so its conversion here is left out of the timing).
+        let u = UpperTriangle::new(a);
         for (name, opts) in &variants {
             let mut x = s.guess.clone();
-            // As in the time loop: CG and the smoother read the upper triangle (written by the assembly
-            // there, so its conversion here is left out of the timing).
-            let u = UpperTriangle::new(a);
             let t0 = Instant::now();
             let (st, setup, info) = match opts {
                 None => (

@@ -419,9 +419,18 @@ mod tests {
     use super::*;
 
     fn lattice_pairs(g: &Geometry) -> (Vec<[f64; 3]>, Vec<Pair>) {
-        let mut xs = vec![[0.0; 3]];
+        displaced_lattice_pairs(g, |_| 0.0)
+    }
+
+    /// A particle of the cubic lattice (spacing D) and its neighbours, each particle moved along x by
+    /// `dx(offset)` (its own offset is 0): positions (the particle first) and its pairs.
+    fn displaced_lattice_pairs(
+        g: &Geometry,
+        dx: impl Fn([f64; 3]) -> f64,
+    ) -> (Vec<[f64; 3]>, Vec<Pair>) {
+        let mut xs = vec![[dx([0.0; 3]), 0.0, 0.0]];
         for o in reference_offsets(g.dim, g.re / g.spacing) {
-            xs.push([o[0] * g.spacing, o[1] * g.spacing, o[2] * g.spacing]);
+            xs.push([o[0] * g.spacing + dx(o), o[1] * g.spacing, o[2] * g.spacing]);
         }
         let pairs = (1..xs.len())
             .filter_map(|j| pair(g, &xs[0], &xs[j], j as u32))
@@ -436,15 +445,15 @@ mod tests {
     fn uniform_pressure_stiffness(dim: Dimension, shift: impl Fn([f64; 3]) -> f64) -> f64 {
         let g = Geometry::new(dim, 1.0, 3.1, AngleFunction::Arcsin);
         let delta = 1e-6;
-        let xi = [delta, 0.0, 0.0];
-        let mut xs = vec![xi];
-        for o in reference_offsets(g.dim, g.re / g.spacing) {
-            xs.push([o[0] + delta * shift(o), o[1], o[2]]);
-        }
-        let pairs: Vec<Pair> = (1..xs.len())
-            .filter_map(|j| pair(&g, &xi, &xs[j], j as u32))
-            .collect();
-        coverage_vector(&pairs, &xi, &xs)[0] / delta
+        // Particle i (offset 0) moves by +delta.
+        let (xs, pairs) = displaced_lattice_pairs(&g, |o| {
+            if o == [0.0; 3] {
+                delta
+            } else {
+                delta * shift(o)
+            }
+        });
+        coverage_vector(&pairs, &xs[0], &xs)[0] / delta
     }
 
     #[test]
