@@ -466,6 +466,22 @@ impl Default for MethodOptions {
     }
 }
 
+impl MethodOptions {
+    /// The options that differ from paper mode, as (key, value) pairs in the case file's words.
+    pub fn changed_from_paper(&self) -> Vec<(String, String)> {
+        let (ours, paper) = (
+            serde_json::to_value(self).unwrap_or_default(),
+            serde_json::to_value(MethodOptions::default()).unwrap_or_default(),
+        );
+        ours.as_object()
+            .into_iter()
+            .flatten()
+            .filter(|(k, v)| paper.get(k.as_str()) != Some(v))
+            .map(|(k, v)| (k.clone(), v.to_string()))
+            .collect()
+    }
+}
+
 /// The pressure solver.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -949,6 +965,25 @@ impl Case {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn method_options_name_what_differs_from_paper_mode() {
+        assert!(MethodOptions::default().changed_from_paper().is_empty());
+        let m = MethodOptions {
+            density_correction: 0.01,
+            clip_negative_pressure: true,
+            ..MethodOptions::default()
+        };
+        let mut c = m.changed_from_paper();
+        c.sort();
+        assert_eq!(
+            c,
+            vec![
+                ("clip_negative_pressure".to_string(), "true".to_string()),
+                ("density_correction".to_string(), "0.01".to_string()),
+            ]
+        );
+    }
+
     #[test]
     fn validation_paths_resolve_against_the_case_files_folder() {
         let r = |case: &str, rel: &str| Case::resolve(Path::new(case), rel);

@@ -349,13 +349,23 @@ impl RelaxOutcome {
             settled: self.settled,
             stop_reason: self.stop_reason.clone(),
             measures: format!(
-                "the case's own time step ({:?} policy, dt = {} s); {}",
+                "the case's own time step ({:?} policy, dt = {} s); {}; method: {}",
                 case.time.policy,
                 case.time.dt_s,
                 if case.relax.damping_per_s > 0.0 {
                     format!("velocity damping {} 1/s", case.relax.damping_per_s)
                 } else {
                     "no damping".to_string()
+                },
+                match case.method.changed_from_paper() {
+                    c if c.is_empty() => "paper mode".to_string(),
+                    c => format!(
+                        "paper mode except {}",
+                        c.iter()
+                            .map(|(k, v)| format!("method.{k} = {v}"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
                 }
             ),
             hydrostatic: self.hydrostatic,

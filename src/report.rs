@@ -127,15 +127,9 @@ fn pct(x: Option<f64>) -> String {
 
 /// The method options in words: "paper mode", or the keys that differ from it.
 fn method_options(m: &crate::case::MethodOptions) -> String {
-    let (ours, paper) = (
-        serde_json::to_value(m).unwrap_or_default(),
-        serde_json::to_value(crate::case::MethodOptions::default()).unwrap_or_default(),
-    );
-    let changed: Vec<String> = ours
-        .as_object()
+    let changed: Vec<String> = m
+        .changed_from_paper()
         .into_iter()
-        .flatten()
-        .filter(|(k, v)| paper.get(k.as_str()) != Some(v))
         .map(|(k, v)| format!("`{k} = {v}`"))
         .collect();
     if changed.is_empty() {

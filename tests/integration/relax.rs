@@ -25,6 +25,90 @@ kinetic_energy_jpkg = 1.0e-3
 pressure_change_rel = 5.0e-3
 "#;
 
+/// A wider column, 12 x 8 particles in plan and 8 deep at D = 38.1 mm, relaxed with the settings of
+/// cases/still_water_x2.toml (velocity damping 100 /s and the density term gamma = 0.01).
+const WIDE: &str = r#"
+name = "still_water_wide"
+dimension = 3
+[particles]
+spacing_m = 0.0381
+[tank]
+length_m = 0.4572
+height_m = 0.45
+depth_m = 0.3048
+[[water]]
+x_m = [0.0, 0.4572]
+z_m = [0.0, 0.3]
+[relax]
+min_time_s = 0.2
+end_time_s = 0.5
+window_s = 0.05
+kinetic_energy_jpkg = 2.0e-4
+pressure_change_rel = 2.0e-3
+damping_per_s = 100.0
+[method]
+density_correction = 0.01
+"#;
+
+/// Relaxes `text` and returns relax.json's hydrostatic fit (rel_error, slope_rel) and `measures`.
+fn relaxed_fit(text: &str) -> (f64, f64, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("case.toml");
+    std::fs::write(&case, text).unwrap();
+    let out = dir.path().join("out");
+    let res = fvp()
+        .arg("relax")
+        .arg(&case)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        res.status.success(),
+        "relax failed: {}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("relax.json")).unwrap()).unwrap();
+    assert_eq!(json["settled"].as_bool(), Some(true));
+    assert_eq!(json["escaped"].as_u64(), Some(0));
+    let h = &json["hydrostatic"];
+    (
+        h["rel_error"].as_f64().unwrap(),
+        h["slope_rel"].as_f64().unwrap(),
+        json["measures"].as_str().unwrap().to_string(),
+    )
+}
+
+/// Paper mode leaves the bottom pressure of a wide column 2.7 % low (reports/relax/README.md); the density
+/// term of the still-water cases brings it within the 1 % of the cases' target, and the summary says so.
+#[test]
+fn density_term_settles_a_wide_column_to_hydrostatic_pressure() {
+    let (rel, slope, measures) = relaxed_fit(WIDE);
+    assert!(
+        rel <= 0.01,
+        "bottom pressure off by {:.2} % (> 1 %)",
+        rel * 100.0
+    );
+    assert!((slope - 1.0).abs() <= 0.02, "slope {slope}");
+    assert!(
+        measures.contains("velocity damping 100 1/s")
+            && measures.contains("method.density_correction = 0.01"),
+        "measures: {measures}"
+    );
+    let paper = WIDE.replace("[method]\ndensity_correction = 0.01\n", "");
+    assert_ne!(paper, WIDE);
+    let (rel_paper, _, measures) = relaxed_fit(&paper);
+    assert!(
+        measures.ends_with("method: paper mode"),
+        "measures: {measures}"
+    );
+    assert!(
+        rel < 0.5 * rel_paper,
+        "the density term should at least halve the error: {rel} against {rel_paper} in paper mode"
+    );
+}
+
 #[test]
 fn still_water_settles_to_hydrostatic_pressure() {
     let dir = tempfile::tempdir().unwrap();
