@@ -491,8 +491,10 @@ impl Simulation {
                 }
             } else {
                 // Wall rows see only the fluid's motion: rigid wall-wall motion carries no volume change.
+                // Fluid is never among a row's fixed pairs, which come first (compute_pairs).
+                let moving = &pairs[self.fixed_pairs[r] as usize..];
                 source = rho / dt
-                    * method::divergence(&g, pairs, &pos[i], pos, &vstar[i], &vstar, |j| {
+                    * method::divergence(&g, moving, &pos[i], pos, &vstar[i], &vstar, |j| {
                         kind[j].is_fluid()
                     });
             }
@@ -557,10 +559,9 @@ impl Simulation {
                 };
                 if fresh {
                     let at = unknown_positions();
-                    // The Galerkin products read full rows: the only use of them in a step.
-                    let full = up.to_full();
+                    // The first Galerkin product reads the upper triangle (no full rows are built).
                     self.hierarchy = Some(CachedHierarchy {
-                        h: Hierarchy::new(&full, &at, g.spacing, &self.params.multigrid),
+                        h: Hierarchy::from_upper(&up, &at, g.spacing, &self.params.multigrid),
                         key,
                         built: self.steps,
                     });

@@ -134,9 +134,73 @@ impl Transfer {
         });
     }
 
-    /// The Galerkin coarse matrix P^T A P: entry (I, J) sums A_ij over i in I, j in J. Coarse rows are
-    /// built in blocks (one set of buffers per block, not per row) and joined in order.
+    /// The Galerkin coarse matrix P^T A P of a matrix given by its upper triangle, without its full rows.
+    /// Coarse row I first gathers C_IJ = the sum of A_ij over i in I, j in J, j > i (I's members' upper
+    /// entries); then P^T A P = C + C^T, whose diagonal is the members' A_ii plus twice C_II.
+    fn galerkin_upper(&self, a: &UpperTriangle) -> SymMatrix {
+        let nc = self.coarse_len();
+        let c = self.coarse_rows(2.0, &a.diag, |i, f| {
+            let (cs, vs) = a.row(i);
+            for (&j, &v) in cs.iter().zip(vs) {
+                f(j, v);
+            }
+        });
+        // C + C^T in full rows: row I holds C_IJ and C_JI, summed per column.
+        let mut rows: Vec<Vec<(u32, f64)>> = vec![Vec::new(); nc];
+        for (ci, row) in rows.iter_mut().enumerate() {
+            for e in c.start[ci]..c.end[ci] {
+                row.push((c.col[e], c.val[e]));
+            }
+        }
+        for ci in 0..nc {
+            for e in c.start[ci]..c.end[ci] {
+                rows[c.col[e] as usize].push((ci as u32, c.val[e]));
+            }
+        }
+        let mut slot = vec![u32::MAX; nc];
+        let mut offsets = Vec::with_capacity(nc + 1);
+        offsets.push(0);
+        let (mut col, mut val) = (Vec::new(), Vec::new());
+        for row in &rows {
+            let first = col.len();
+            for &(j, v) in row {
+                let s = &mut slot[j as usize];
+                if *s == u32::MAX {
+                    *s = col.len() as u32;
+                    col.push(j);
+                    val.push(v);
+                } else {
+                    val[*s as usize] += v;
+                }
+            }
+            for &j in &col[first..] {
+                slot[j as usize] = u32::MAX;
+            }
+            offsets.push(col.len());
+        }
+        SymMatrix::from_csr(c.diag, offsets, col, val)
+    }
+
+    /// The Galerkin coarse matrix P^T A P: entry (I, J) sums A_ij over i in I, j in J.
     fn galerkin(&self, a: &SymMatrix) -> SymMatrix {
+        self.coarse_rows(1.0, &a.diag, |i, f| {
+            for e in a.start[i]..a.end[i] {
+                f(a.col[e], a.val[e]);
+            }
+        })
+    }
+
+    /// Coarse rows I with diagonal sum_i [A_ii + intra sum_{j in I} a_ij] and entries sum a_ij per
+    /// aggregate J != I, over I's members i and the entries (j, a_ij) that `entries(i, f)` passes to f,
+    /// with A_ii from `fine_diag`. `intra` is 1 when `entries` gives full rows and 2 when it gives one
+    /// triangle, whose entries inside I stand for both a_ij and a_ji. Rows are built in blocks (one set of
+    /// buffers per block, not per row) and joined in order.
+    fn coarse_rows(
+        &self,
+        intra: f64,
+        fine_diag: &[f64],
+        entries: impl Fn(usize, &mut dyn FnMut(u32, f64)) + Sync,
+    ) -> SymMatrix {
         const BLOCK: usize = 64;
         let nc = self.coarse_len();
         // Per block: diagonals, row ends (relative to the block), columns, values.
@@ -154,21 +218,21 @@ impl Transfer {
                         let first = cols.len();
                         let mut d = 0.0;
                         for &i in &self.members[self.start[ci]..self.start[ci + 1]] {
-                            let i = i as usize;
-                            d += a.diag[i];
-                            for e in a.start[i]..a.end[i] {
-                                let cj = self.agg[a.col[e] as usize];
+                            d += fine_diag[i as usize];
+                            let mut add = |j: u32, v: f64| {
+                                let cj = self.agg[j as usize];
                                 let s = &mut slot[cj as usize];
                                 if cj as usize == ci {
-                                    d += a.val[e];
+                                    d += intra * v;
                                 } else if *s == u32::MAX {
                                     *s = cols.len() as u32;
                                     cols.push(cj);
-                                    vals.push(a.val[e]);
+                                    vals.push(v);
                                 } else {
-                                    vals[*s as usize] += a.val[e];
+                                    vals[*s as usize] += v;
                                 }
-                            }
+                            };
+                            entries(i as usize, &mut add);
                         }
                         for &c in &cols[first..] {
                             slot[c as usize] = u32::MAX;
@@ -227,7 +291,55 @@ impl Hierarchy {
         spacing: f64,
         opts: &MultigridOptions,
     ) -> Hierarchy {
-        assert_eq!(positions.len(), a.n(), "one position per unknown");
+        let nnz = a.n() + (0..a.n()).map(|i| a.end[i] - a.start[i]).sum::<usize>();
+        Self::build(
+            a.n(),
+            nnz,
+            positions,
+            spacing,
+            opts,
+            |t| t.galerkin(a),
+            Some(a),
+        )
+    }
+
+    /// The same for a matrix given by its upper triangle: the first Galerkin product reads the triangle,
+    /// so the full rows are never built (for X4 they took twice as long as the whole hierarchy built from
+    /// the triangle, reports/performance/README.md).
+    pub fn from_upper(
+        a: &UpperTriangle,
+        positions: &[[f64; 3]],
+        spacing: f64,
+        opts: &MultigridOptions,
+    ) -> Hierarchy {
+        if a.n() <= opts.coarsest_size {
+            // Solved by its dense factor, which reads the full rows.
+            return Self::new(&a.to_full(), positions, spacing, opts);
+        }
+        let nnz = a.n() + 2 * a.nnz();
+        Self::build(
+            a.n(),
+            nnz,
+            positions,
+            spacing,
+            opts,
+            |t| t.galerkin_upper(a),
+            None,
+        )
+    }
+
+    /// The levels below a fine level of `n` unknowns (`nnz` entries, both triangles), whose Galerkin
+    /// product with a transfer is `first`; `fine` is the fine matrix when it may be the coarsest.
+    fn build(
+        n: usize,
+        nnz: usize,
+        positions: &[[f64; 3]],
+        spacing: f64,
+        opts: &MultigridOptions,
+        first: impl Fn(&Transfer) -> SymMatrix,
+        fine: Option<&SymMatrix>,
+    ) -> Hierarchy {
+        assert_eq!(positions.len(), n, "one position per unknown");
         let h = opts.cell_over_spacing * spacing;
         let mut keys: Vec<[i32; 3]> = positions
             .par_iter()
@@ -243,16 +355,18 @@ impl Hierarchy {
         let mut transfer = Vec::new();
         let mut inv_d = Vec::new();
         loop {
-            let level = coarse.last().unwrap_or(a);
-            let n = level.n();
-            if n <= opts.coarsest_size || coarse.len() + 1 >= MAX_LEVELS {
+            let m = coarse.last().map_or(n, SymMatrix::n);
+            if m <= opts.coarsest_size || coarse.len() + 1 >= MAX_LEVELS {
                 break;
             }
             let (t, ckeys) = Transfer::by_key(&keys);
-            if t.coarse_len() as f64 > MIN_REDUCTION * n as f64 {
+            if t.coarse_len() as f64 > MIN_REDUCTION * m as f64 {
                 break;
             }
-            let ac = t.galerkin(level);
+            let ac = match coarse.last() {
+                Some(level) => t.galerkin(level),
+                None => first(&t),
+            };
             inv_d.push(inverse_diagonal(&ac.diag));
             coarse.push(ac);
             transfer.push(t);
@@ -261,23 +375,23 @@ impl Hierarchy {
                 .map(|k| [k[0] >> 1, k[1] >> 1, k[2] >> 1])
                 .collect();
         }
-        let last = coarse.last().unwrap_or(a);
-        let coarsest = if last.n() <= opts.coarsest_size.max(1) {
-            let n = last.n();
-            let mut m = nalgebra::DMatrix::<f64>::zeros(n, n);
-            for i in 0..n {
-                m[(i, i)] = last.diag[i];
-                for e in last.start[i]..last.end[i] {
-                    m[(i, last.col[e] as usize)] += last.val[e];
+        let coarsest = match coarse.last().or(fine) {
+            Some(last) if last.n() <= opts.coarsest_size.max(1) => {
+                let n = last.n();
+                let mut m = nalgebra::DMatrix::<f64>::zeros(n, n);
+                for i in 0..n {
+                    m[(i, i)] = last.diag[i];
+                    for e in last.start[i]..last.end[i] {
+                        m[(i, last.col[e] as usize)] += last.val[e];
+                    }
                 }
+                m.cholesky()
             }
-            m.cholesky()
-        } else {
-            None
+            _ => None,
         };
         Hierarchy {
-            fine_len: a.n(),
-            fine_nnz: a.n() + (0..a.n()).map(|i| a.end[i] - a.start[i]).sum::<usize>(),
+            fine_len: n,
+            fine_nnz: nnz,
             coarse,
             inv_d,
             transfer,
@@ -549,6 +663,38 @@ mod tests {
             }
         }
         assert_eq!(h.coarse[0].asymmetry(), 0.0);
+    }
+
+    #[test]
+    fn hierarchy_from_the_upper_triangle_equals_the_one_from_full_rows() {
+        let (mut a, pos) = poisson(8);
+        // Unequal symmetric weights, so that a transposed or doubled entry would show.
+        for i in 0..a.n() {
+            for e in a.start[i]..a.end[i] {
+                let j = a.col[e] as usize;
+                let (lo, hi) = (i.min(j) as u64, i.max(j) as u64);
+                a.val[e] *= 1.0 + ((lo * 7919 + hi * 104729) % 97) as f64 / 97.0;
+            }
+        }
+        assert_eq!(a.asymmetry(), 0.0);
+        let opts = MultigridOptions {
+            coarsest_size: 4,
+            ..Default::default()
+        };
+        let full = Hierarchy::new(&a, &pos, 1.0, &opts);
+        let up = Hierarchy::from_upper(&UpperTriangle::new(&a), &pos, 1.0, &opts);
+        assert_eq!(full.coarse.len(), up.coarse.len());
+        assert!(full.coarse.len() >= 2, "levels {}", full.coarse.len());
+        assert_eq!(full.fine_nnz, up.fine_nnz);
+        for (f, u) in full.coarse.iter().zip(&up.coarse) {
+            let (df, du) = (f.to_sprs().to_dense(), u.to_sprs().to_dense());
+            let scale = df.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for (x, y) in df.iter().zip(du.iter()) {
+                assert!((x - y).abs() <= 1e-13 * scale, "{x} against {y}");
+            }
+            assert_eq!(u.asymmetry(), 0.0);
+        }
+        assert_eq!(full.coarsest.is_some(), up.coarsest.is_some());
     }
 
     #[test]

@@ -176,7 +176,7 @@ impl UpperTriangle {
     }
 
     /// Row i's upper entries (columns, values).
-    fn row(&self, i: usize) -> (&[u32], &[f64]) {
+    pub(crate) fn row(&self, i: usize) -> (&[u32], &[f64]) {
         let b = self
             .blocks
             .iter()
@@ -187,7 +187,8 @@ impl UpperTriangle {
     }
 
     /// The matrix with both triangles in each row (compact CSR; in each row the lower entries first, by
-    /// column, then the upper ones in stored order), for the multigrid's Galerkin products and for tests.
+    /// column, then the upper ones in stored order), for recorded systems, a fine level small enough to be
+    /// the multigrid's coarsest, and tests.
     pub fn to_full(&self) -> SymMatrix {
         let n = self.n();
         let mut lower = vec![0usize; n];
