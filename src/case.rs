@@ -480,6 +480,20 @@ impl MethodOptions {
             .map(|(k, v)| (k.clone(), v.to_string()))
             .collect()
     }
+
+    /// "paper mode", or "paper mode except " and each changed option as `item(key, value)` writes it.
+    pub fn in_words(&self, item: impl Fn(&str, &str) -> String) -> String {
+        let changed: Vec<String> = self
+            .changed_from_paper()
+            .iter()
+            .map(|(k, v)| item(k, v))
+            .collect();
+        if changed.is_empty() {
+            "paper mode".into()
+        } else {
+            format!("paper mode except {}", changed.join(", "))
+        }
+    }
 }
 
 /// The pressure solver.

@@ -357,16 +357,7 @@ impl RelaxOutcome {
                 } else {
                     "no damping".to_string()
                 },
-                match case.method.changed_from_paper() {
-                    c if c.is_empty() => "paper mode".to_string(),
-                    c => format!(
-                        "paper mode except {}",
-                        c.iter()
-                            .map(|(k, v)| format!("method.{k} = {v}"))
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ),
-                }
+                case.method.in_words(|k, v| format!("method.{k} = {v}"))
             ),
             hydrostatic: self.hydrostatic,
             first_step_hydrostatic: self.first_step,

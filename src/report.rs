@@ -127,16 +127,7 @@ fn pct(x: Option<f64>) -> String {
 
 /// The method options in words: "paper mode", or the keys that differ from it.
 fn method_options(m: &crate::case::MethodOptions) -> String {
-    let changed: Vec<String> = m
-        .changed_from_paper()
-        .into_iter()
-        .map(|(k, v)| format!("`{k} = {v}`"))
-        .collect();
-    if changed.is_empty() {
-        "paper mode".into()
-    } else {
-        format!("paper mode except {}", changed.join(", "))
-    }
+    m.in_words(|k, v| format!("`{k} = {v}`"))
 }
 
 /// (fitted - expected) / expected bottom pressure of relax.json.

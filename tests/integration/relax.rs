@@ -1,8 +1,8 @@
 //! The relax stage end to end: a small still-water column settles to hydrostatic pressure, and its files
 //! hold what the contract says.
 
-use super::support::{assert_refuses_overwrite, fvp};
-use std::path::Path;
+use super::support::{assert_refuses_overwrite, fvp, run_stage, write_case};
+use std::path::{Path, PathBuf};
 
 /// A 6 x 6 x 8 column at the paper's X2 spacing (METHOD.md section 7), short enough for a test.
 const SMALL: &str = r#"
@@ -50,26 +50,21 @@ damping_per_s = 100.0
 density_correction = 0.01
 "#;
 
+/// Runs `fvp relax` on `text` written to `dir/case.toml`, output in `dir/out`; returns the case's path,
+/// the output folder and relax.json.
+fn relax_case(dir: &Path, text: &str) -> (PathBuf, PathBuf, serde_json::Value) {
+    let case = write_case(dir, text);
+    let out = dir.join("out");
+    run_stage("relax", &case, &out);
+    let json =
+        serde_json::from_str(&std::fs::read_to_string(out.join("relax.json")).unwrap()).unwrap();
+    (case, out, json)
+}
+
 /// Relaxes `text` and returns relax.json's hydrostatic fit (rel_error, slope_rel) and `measures`.
 fn relaxed_fit(text: &str) -> (f64, f64, String) {
     let dir = tempfile::tempdir().unwrap();
-    let case = dir.path().join("case.toml");
-    std::fs::write(&case, text).unwrap();
-    let out = dir.path().join("out");
-    let res = fvp()
-        .arg("relax")
-        .arg(&case)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        res.status.success(),
-        "relax failed: {}",
-        String::from_utf8_lossy(&res.stderr)
-    );
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("relax.json")).unwrap()).unwrap();
+    let (_, _, json) = relax_case(dir.path(), text);
     assert_eq!(json["settled"].as_bool(), Some(true));
     assert_eq!(json["escaped"].as_u64(), Some(0));
     let h = &json["hydrostatic"];
@@ -112,23 +107,7 @@ fn density_term_settles_a_wide_column_to_hydrostatic_pressure() {
 #[test]
 fn still_water_settles_to_hydrostatic_pressure() {
     let dir = tempfile::tempdir().unwrap();
-    let case = dir.path().join("small.toml");
-    std::fs::write(&case, SMALL).unwrap();
-    let out = dir.path().join("out");
-    let res = fvp()
-        .arg("relax")
-        .arg(&case)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        res.status.success(),
-        "relax failed: {}",
-        String::from_utf8_lossy(&res.stderr)
-    );
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("relax.json")).unwrap()).unwrap();
+    let (case, out, json) = relax_case(dir.path(), SMALL);
     let h = &json["hydrostatic"];
     let expected = h["expected_bottom_pa"].as_f64().unwrap();
     // rho g h with h = 8 D = 0.3048 m.
