@@ -225,6 +225,25 @@ fn main() -> anyhow::Result<()> {
         println!(
             "mat-vec, cache warm: full rows {t_full:.3} ms; upper triangle {t_up:.3} ms (converted from full rows in {t_build:.2} ms; the time loop writes it in the assembly)"
         );
+        // One application of the preconditioner (a V-cycle) against one product, the two halves of a
+        // CG iteration.
+        let o = MultigridOptions::default();
+        let h = Hierarchy::new(a, &systems[0].positions, d, &o);
+        let mg = Multigrid::with_upper(&u, &h, o);
+        let mut z = vec![0.0; n];
+        let t_cycle = time(&mut || fvp::solver::Preconditioner::apply(&mg, &x, &mut z));
+        println!("one V-cycle (default options), cache warm: {t_cycle:.3} ms");
+        // The whole solve of the first system with CG reading the upper triangle or the full rows: the
+        // products alone (above) differ more than the solves do.
+        let s0 = &systems[0];
+        let solve_ms = |op: &dyn fvp::solver::SymOperator| {
+            let mut x = s0.guess.clone();
+            let t0 = Instant::now();
+            let st = pcg_with(op, &mg, &s0.rhs, &mut x, tol, 5000);
+            (1e3 * t0.elapsed().as_secs_f64(), st.iterations)
+        };
+        let ((tu, iu), (ta, ia)) = (solve_ms(&u), solve_ms(a));
+        println!("multigrid-CG: on the upper triangle {tu:.2} ms ({iu} it), on full rows {ta:.2} ms ({ia} it)");
     }
     for s in &systems {
         let a = &s.matrix;

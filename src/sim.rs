@@ -465,6 +465,7 @@ impl Simulation {
 
         // 2. Pressure: -L(p) = -(rho/dt) D(v*) for fluid and active walls (eq. 6, METHOD.md section 4).
         let gamma = self.params.method.density_correction;
+        let form = self.params.method.laplacian;
         // The matrix is assembled as its upper triangle, each entry once (solver::upper), in row blocks
         // of their own compact storage, reused from step to step (the largest allocation of the step).
         // Per row: the source b_u and the free-surface share, the row sum (the term
@@ -476,20 +477,45 @@ impl Simulation {
             let i = rows[r] as usize;
             let me = me as u32;
             let pairs = self.row_pairs(r);
-            let (diag, surface, s) = self.matrix_row(r, |ju, v| {
-                if ju > me {
-                    entries.push(ju, v);
-                }
-            });
             let mut source;
+            let (diag, surface);
             if kind[i].is_fluid() {
-                source = rho / dt
-                    * method::divergence(&g, pairs, &pos[i], pos, &vstar[i], &vstar, |_| true);
+                // One pass over the row's pairs for the matrix row, the coverage S_i and the divergence:
+                // the pair records are the step's largest stream of memory, read here once instead of
+                // three times. Each sum keeps the order of `matrix_row`, `method::coverage` and
+                // `method::divergence`, so the values are the same to the bit (tests compare the matrix
+                // with `pressure_matrix_from_each_row`).
+                let (xi, ui) = (&pos[i], &vstar[i]);
+                let (mut d, mut s, mut div) = (0.0, 0.0, 0.0);
+                for q in pairs {
+                    let j = q.j as usize;
+                    let ju = self.unknown_of[j];
+                    if ju != NONE {
+                        let w = g.kappa(form, q.inv_r) * q.ds;
+                        if ju > me {
+                            entries.push(ju, -w);
+                        }
+                        d += w;
+                    }
+                    s += q.ds;
+                    let uj = &vstar[j];
+                    let du = [uj[0] - ui[0], uj[1] - ui[1], uj[2] - ui[2]];
+                    let n = q.n(xi, pos);
+                    div += (du[0] * n[0] + du[1] * n[1] + du[2] * n[2]) * q.ds * q.inv_r;
+                }
+                surface = method::free_surface_term(&g, s);
+                diag = d + surface;
+                source = rho / dt * (g.radius * div);
                 if gamma > 0.0 {
                     // Density term: compressed particles (S_i > A) get a larger pressure.
                     source -= gamma * rho / (dt * dt) * g.volume * (s / g.area - 1.0).max(0.0);
                 }
             } else {
+                (diag, surface, _) = self.matrix_row(r, |ju, v| {
+                    if ju > me {
+                        entries.push(ju, v);
+                    }
+                });
                 // Wall rows see only the fluid's motion: rigid wall-wall motion carries no volume change.
                 // Fluid is never among a row's fixed pairs, which come first (compute_pairs).
                 let moving = &pairs[self.fixed_pairs[r] as usize..];
