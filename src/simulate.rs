@@ -75,8 +75,13 @@ pub struct SimulateSummary {
     /// "relax file PATH (sha256 ...)" or "lattice".
     pub initial_layout: String,
     pub gate: String,
+    /// The scene at the start of the run (`particles`: the gate included while it is there) and the
+    /// run's size and speed.
     #[serde(flatten)]
     pub run: RunFigures,
+    /// Time the lifted gate left the scene (out of the water's reach), s; None if it did not in this run
+    /// (or had left before the snapshot a resumed run starts from).
+    pub gate_left_s: Option<f64>,
     pub solver: SolverFigures,
     pub dt: DtFigures,
     pub escaped: usize,
@@ -265,6 +270,10 @@ pub fn simulate(
     let params = Params::from_case(case);
     let geometry = params.geometry;
     let mut sim = Simulation::new(params, scene);
+    // The summary gives the scene the run starts with: the gate that leaves it on the way (below) and
+    // the splashes (`escaped`) are counted apart.
+    let start_counts = RunFigures::of(&sim, 0.0).particles;
+    let mut gate_left_s = None;
     let mut probe_set = ProbeSet::new(probes.clone(), &sim.scene.particles, &geometry);
 
     // The archive, written as the run goes (or continued).
@@ -352,7 +361,8 @@ pub fn simulate(
     let mut interrupted = false;
     let mut gate_present = gate
         .as_ref()
-        .is_some_and(|g| g.lift_law != LiftLaw::Instant);
+        .is_some_and(|g| g.lift_law != LiftLaw::Instant)
+        && sim.scene.particles.kind.contains(&Kind::Gate);
     let flush = |w: &ArchiveWriter,
                  ps: &mut Vec<AppendableSeries>,
                  diag: &mut AppendableSeries,
@@ -384,6 +394,7 @@ pub fn simulate(
                 // Fully out of the water's reach: the gate leaves the scene.
                 sim.scene.particles.remove_kind(Kind::Gate);
                 gate_present = false;
+                gate_left_s = Some(sim.time);
             }
         }
         let rep = match sim.step() {
@@ -481,7 +492,11 @@ pub fn simulate(
         tank_snapped_m: sim.scene.snapped,
         initial_layout,
         gate: gate_desc,
-        run: RunFigures::of(&sim, wall),
+        run: RunFigures {
+            particles: start_counts,
+            ..RunFigures::of(&sim, wall)
+        },
+        gate_left_s,
         solver: SolverFigures {
             mean_iterations: its as f64 / steps.max(1) as f64,
             max_iterations: max_its,

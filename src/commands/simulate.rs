@@ -89,6 +89,11 @@ pub fn print_summary(out: &SimulateOutcome, dir: &Path) {
             .map(|t| format!(", front at the far wall at {t:.4} s"))
             .unwrap_or_default()
     );
+    if let Some(t) = s.gate_left_s {
+        println!(
+            "  the gate left the scene at t = {t:.4} s (out of the water's reach; the counts above include it)"
+        );
+    }
     for (name, f) in &s.probes {
         println!(
             "  {name}: peak {:.4e} {} at {:.4} s, first rise {}",

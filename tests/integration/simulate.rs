@@ -54,6 +54,16 @@ fn dam_break_writes_its_archive_and_summaries() {
     assert_eq!(steps, 4000);
     assert!((s["sim_time_s"].as_f64().unwrap() - 0.4).abs() < 1e-9);
     assert_eq!(s["escaped"].as_u64(), Some(0));
+    // The counts are those of the scene the run starts from, the relaxed layout with its gate, although
+    // the gate (lifted at 2 m/s) leaves the scene once it is r_e = 62 mm above the 0.4 m tank: at 0.231 s.
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("relax.json")).unwrap()).unwrap();
+    assert_eq!(s["particles"], r["particles"]);
+    let left = s["gate_left_s"].as_f64().expect("the gate left the scene");
+    assert!(
+        left > 0.231 && left <= 0.231 + 1e-4 + 1e-9,
+        "gate left at {left} s"
+    );
     for key in [
         "particle_steps_per_s",
         "fluid_particle_steps_per_s",
