@@ -10,7 +10,12 @@ use fvp::scene::Scene;
 use fvp::sim::{Params, Simulation};
 use std::time::Instant;
 
+/// On a thread of the pool, as the command-line tool runs (fvp::pool).
 fn main() -> anyhow::Result<()> {
+    fvp::pool::on_pool(None, run)?
+}
+
+fn run() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let path = args
         .get(1)

@@ -96,7 +96,12 @@ fn load(path: &str) -> std::io::Result<Vec<PressureSystem>> {
         .collect())
 }
 
+/// On a thread of the pool, as the command-line tool runs (fvp::pool).
 fn main() -> anyhow::Result<()> {
+    fvp::pool::on_pool(None, run)?
+}
+
+fn run() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let path = args
         .get(1)

@@ -88,7 +88,12 @@ fn compare(what: &str, case: &Case, scene: &Scene, off: Skips, steps: usize) -> 
     Ok(())
 }
 
+/// On a thread of the pool, as the command-line tool runs (fvp::pool).
 fn main() -> anyhow::Result<()> {
+    fvp::pool::on_pool(None, run)?
+}
+
+fn run() -> anyhow::Result<()> {
     fvp::archive::init_hdf5();
     let all: Vec<String> = std::env::args().collect();
     // `--no-relax` leaves out part 6, which runs the still water to its end time (minutes).

@@ -11,7 +11,12 @@ use fvp::relax::{hydrostatic_fit, water_depth};
 use fvp::scene::Scene;
 use fvp::sim::{Params, Simulation};
 
+/// On a thread of the pool, as the command-line tool runs (fvp::pool).
 fn main() -> anyhow::Result<()> {
+    fvp::pool::on_pool(None, run)?
+}
+
+fn run() -> anyhow::Result<()> {
     let a: Vec<String> = std::env::args().collect();
     let (case, _) = Case::load(std::path::Path::new(&a[1]))?;
     let end: f64 = a[2].parse()?;

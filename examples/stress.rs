@@ -974,12 +974,13 @@ fn scan_table(per_option: &[(String, Vec<Outcome>)]) -> String {
     s
 }
 
+/// On a thread of a pool of the threads asked for, as the command-line tool runs (fvp::pool).
 fn main() -> anyhow::Result<()> {
     let a = parse_args()?;
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(a.threads)
-        .build_global()
-        .context("cannot set up the thread pool")?;
+    fvp::pool::on_pool(Some(a.threads), || run_all(a)).context("cannot set up the thread pool")?
+}
+
+fn run_all(a: Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out)?;
     let mut all = String::from(
         "# Stress tests: summary\n\nWritten by `cargo run --release --example stress`; see \

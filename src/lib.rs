@@ -9,6 +9,7 @@ pub mod method;
 pub mod neighbours;
 pub mod pipeline;
 pub mod plot;
+pub mod pool;
 pub mod probes;
 pub mod relax;
 pub mod report;

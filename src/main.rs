@@ -46,24 +46,8 @@ enum Command {
 fn main() {
     fvp::archive::init_hdf5();
     let cli = Cli::parse();
-    // The command runs on a thread of the pool, so that its parallel loops start and join there
-    // instead of being handed to the pool from outside and waited for: a step of a 3D case makes a few
-    // hundred of them, most of them short (the solver's vector operations).
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = cli.threads {
-        pool = pool.num_threads(n);
-    }
-    let pool = match pool.build() {
-        Ok(p) => p,
-        Err(e) => {
-            let n = cli
-                .threads
-                .map_or("the default number of".to_string(), |n| n.to_string());
-            eprintln!("error: cannot set up {n} worker threads: {e}");
-            std::process::exit(2);
-        }
-    };
-    let result = pool.install(|| match cli.command {
+    // The command runs on a thread of the pool (fvp::pool).
+    let result = fvp::pool::on_pool(cli.threads, || match cli.command {
         Command::Relax(a) => commands::relax::run(a),
         Command::Simulate(a) => commands::simulate::run(a),
         Command::Analyze(a) => commands::analyze::run(a),
@@ -75,6 +59,16 @@ fn main() {
         Command::Ci(a) => commands::ci::run(a),
         Command::Inspect(a) => commands::inspect::run(a),
     });
+    let result = match result {
+        Ok(r) => r,
+        Err(e) => {
+            let n = cli
+                .threads
+                .map_or("the default number of".to_string(), |n| n.to_string());
+            eprintln!("error: cannot set up {n} worker threads: {e}");
+            std::process::exit(2);
+        }
+    };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
         std::process::exit(1);
