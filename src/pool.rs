@@ -1,7 +1,7 @@
 //! The thread pool the work runs on.
 //!
-//! The time loop makes a few hundred parallel loops a step, most of them short (the solver's products on
-//! the coarse levels and vectors of a few thousand entries). Started from a thread outside the pool,
+//! The time loop makes a few hundred parallel loops a step, most of them short (the solver's products, a
+//! fraction of a millisecond each, several per CG iteration). Started from a thread outside the pool,
 //! each is handed over to the pool's threads while the caller sleeps until they are done: a hand-over and
 //! a wake-up each way. Started from one of the pool's own threads, it is split and joined there. The
 //! command-line tool and the benchmark examples therefore run their work on a thread of the pool
