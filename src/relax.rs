@@ -5,7 +5,7 @@
 //! by the case's stop rule ([`crate::case::RelaxSpec`]).
 
 use crate::case::Case;
-use crate::scene::{Kind, Scene};
+use crate::scene::{Kind, Particles, Scene};
 use crate::sim::{Params, SimError, Simulation, StepReport};
 use serde::Serialize;
 
@@ -244,6 +244,17 @@ pub struct ParticleCounts {
     pub wall: usize,
 }
 
+impl ParticleCounts {
+    /// The counts of `p`: fluid, and the rest (walls, obstacles and the gate while it is there).
+    pub fn of(p: &Particles) -> ParticleCounts {
+        let fluid = p.fluid_count();
+        ParticleCounts {
+            fluid,
+            wall: p.len() - fluid,
+        }
+    }
+}
+
 /// Size and speed of a run: the keys relax.json and simulate.json share.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct RunFigures {
@@ -259,13 +270,8 @@ pub struct RunFigures {
 impl RunFigures {
     /// The figures of `sim` after `wall_time_s` of wall-clock time.
     pub fn of(sim: &Simulation, wall_time_s: f64) -> RunFigures {
-        let p = &sim.scene.particles;
-        let fluid = p.fluid_count();
         RunFigures {
-            particles: ParticleCounts {
-                fluid,
-                wall: p.len() - fluid,
-            },
+            particles: ParticleCounts::of(&sim.scene.particles),
             steps: sim.steps,
             sim_time_s: sim.time,
             wall_time_s,

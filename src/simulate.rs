@@ -7,7 +7,7 @@ use crate::appendable::{create_probe_series, AppendableSeries, SeriesOptions};
 use crate::archive::{ArchiveError, ArchiveWriter, Provenance};
 use crate::case::{Case, LiftLaw};
 use crate::probes::{Probe, ProbeSet};
-use crate::relax::{RunFigures, TimeSplit};
+use crate::relax::{ParticleCounts, RunFigures, TimeSplit};
 use crate::scene::{Kind, Scene};
 use crate::sim::{Params, SimError, Simulation, StepReport};
 use serde::Serialize;
@@ -272,7 +272,7 @@ pub fn simulate(
     let mut sim = Simulation::new(params, scene);
     // The summary gives the scene the run starts with: the gate that leaves it on the way (below) and
     // the splashes (`escaped`) are counted apart.
-    let start_counts = RunFigures::of(&sim, 0.0).particles;
+    let start_counts = ParticleCounts::of(&sim.scene.particles);
     let mut gate_left_s = None;
     let mut probe_set = ProbeSet::new(probes.clone(), &sim.scene.particles, &geometry);
 
