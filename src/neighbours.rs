@@ -4,6 +4,7 @@
 
 use crate::scene::{Kind, Particles};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Verlet candidate lists for the particles that need neighbours: fluid and walls within r_e + skin of fluid.
 #[derive(Debug, Default)]
@@ -18,6 +19,45 @@ pub struct NeighbourLists {
     /// or obstacles, which do not move (a fixed row lists its fixed candidates first). Their pair geometry
     /// is the same at every step until the next rebuild.
     pub fixed: Vec<u32>,
+}
+
+impl NeighbourLists {
+    /// The lists of two disjoint sets of rows, each ascending, as one set in ascending order.
+    fn merge(a: NeighbourLists, b: NeighbourLists) -> NeighbourLists {
+        // (set, row within it) of each merged row.
+        let mut from = Vec::with_capacity(a.rows.len() + b.rows.len());
+        let (mut ia, mut ib) = (0, 0);
+        while ia < a.rows.len() || ib < b.rows.len() {
+            if ib == b.rows.len() || (ia < a.rows.len() && a.rows[ia] < b.rows[ib]) {
+                from.push((0u8, ia));
+                ia += 1;
+            } else {
+                from.push((1u8, ib));
+                ib += 1;
+            }
+        }
+        let set = |s: u8| if s == 0 { &a } else { &b };
+        let mut start = Vec::with_capacity(from.len() + 1);
+        start.push(0);
+        for &(s, r) in &from {
+            let l = set(s);
+            start.push(start.last().unwrap() + l.start[r + 1] - l.start[r]);
+        }
+        let mut candidates = vec![0u32; *start.last().unwrap()];
+        split_rows(&mut candidates, &start)
+            .into_par_iter()
+            .zip(from.par_iter())
+            .for_each(|(out, &(s, r))| {
+                let l = set(s);
+                out.copy_from_slice(&l.candidates[l.start[r]..l.start[r + 1]]);
+            });
+        NeighbourLists {
+            rows: from.iter().map(|&(s, r)| set(s).rows[r]).collect(),
+            fixed: from.iter().map(|&(s, r)| set(s).fixed[r]).collect(),
+            start,
+            candidates,
+        }
+    }
 }
 
 impl Kind {
@@ -168,70 +208,77 @@ impl NeighbourSearch {
                 }
             }
         };
-        // Walls within reach of fluid need lists too: they may become active before the next rebuild.
-        let near: Vec<bool> = {
-            let near = std::sync::Mutex::new(vec![false; p.len()]);
-            (0..p.len())
-                .into_par_iter()
-                .filter(|&i| p.kind[i].is_fluid())
-                .for_each_init(Vec::new, |buf: &mut Vec<usize>, i| {
-                    buf.clear();
-                    visit(i, &mut |j| {
-                        if !p.kind[j].is_fluid() {
-                            buf.push(j)
+        // Each row is visited once: the fluid rows first, which also mark the walls within their reach
+        // (those need lists too: they may become active before the next rebuild), then those walls; the
+        // two sets are then merged in particle order.
+        let gather = |rows: Vec<u32>| -> NeighbourLists {
+            const BLOCK: usize = 256;
+            // Per block of rows: row lengths, candidates, fixed counts.
+            type Block = (Vec<usize>, Vec<u32>, Vec<u32>);
+            let blocks: Vec<Block> = rows
+                .par_chunks(BLOCK)
+                .map(|chunk| {
+                    let (mut lens, mut cands, mut fixed) = (
+                        Vec::with_capacity(chunk.len()),
+                        Vec::new(),
+                        Vec::with_capacity(chunk.len()),
+                    );
+                    for &i in chunk {
+                        let first = cands.len();
+                        visit(i as usize, &mut |j| cands.push(j as u32));
+                        let out = &mut cands[first..];
+                        let mut nfixed = 0;
+                        if p.kind[i as usize].is_fixed() {
+                            out.sort_by_key(|&j| !p.kind[j as usize].is_fixed()); // stable: fixed first
+                            nfixed = out
+                                .iter()
+                                .take_while(|&&j| p.kind[j as usize].is_fixed())
+                                .count() as u32;
                         }
-                    });
-                    if !buf.is_empty() {
-                        let mut n = near.lock().expect("no panics while held");
-                        for &j in buf.iter() {
-                            n[j] = true;
-                        }
+                        lens.push(out.len());
+                        fixed.push(nfixed);
                     }
-                });
-            near.into_inner().expect("no panics while held")
-        };
-        let rows: Vec<u32> = (0..p.len())
-            .filter(|&i| self.all_rows || p.kind[i].is_fluid() || near[i])
-            .map(|i| i as u32)
-            .collect();
-        let counts: Vec<usize> = rows
-            .par_iter()
-            .map(|&i| {
-                let mut c = 0;
-                visit(i as usize, &mut |_| c += 1);
-                c
-            })
-            .collect();
-        let mut start = Vec::with_capacity(rows.len() + 1);
-        start.push(0);
-        for c in &counts {
-            start.push(start.last().unwrap() + c);
-        }
-        let mut candidates = vec![0u32; *start.last().unwrap()];
-        let mut fixed = vec![0u32; rows.len()];
-        split_rows(&mut candidates, &start)
-            .into_par_iter()
-            .zip(rows.par_iter().zip(fixed.par_iter_mut()))
-            .for_each(|(out, (&i, nfixed))| {
-                let mut k = 0;
-                visit(i as usize, &mut |j| {
-                    out[k] = j as u32;
-                    k += 1;
-                });
-                if p.kind[i as usize].is_fixed() {
-                    out.sort_by_key(|&j| !p.kind[j as usize].is_fixed()); // stable: fixed first
-                    *nfixed = out
-                        .iter()
-                        .take_while(|&&j| p.kind[j as usize].is_fixed())
-                        .count() as u32;
+                    (lens, cands, fixed)
+                })
+                .collect();
+            let total = blocks.iter().map(|b| b.1.len()).sum();
+            let mut start = Vec::with_capacity(rows.len() + 1);
+            start.push(0);
+            let (mut candidates, mut fixed) = (Vec::with_capacity(total), Vec::new());
+            for (lens, c, f) in blocks {
+                for l in lens {
+                    start.push(start.last().unwrap() + l);
                 }
-            });
-        self.lists = NeighbourLists {
-            rows,
-            start,
-            candidates,
-            fixed,
+                candidates.extend(c);
+                fixed.extend(f);
+            }
+            NeighbourLists {
+                rows,
+                start,
+                candidates,
+                fixed,
+            }
         };
+        let fluid = gather(
+            (0..p.len() as u32)
+                .filter(|&i| p.kind[i as usize].is_fluid())
+                .collect(),
+        );
+        let near: Vec<AtomicBool> = (0..p.len()).map(|_| AtomicBool::new(false)).collect();
+        fluid.candidates.par_iter().for_each(|&j| {
+            if !p.kind[j as usize].is_fluid() {
+                near[j as usize].store(true, Ordering::Relaxed);
+            }
+        });
+        let walls = gather(
+            (0..p.len() as u32)
+                .filter(|&i| {
+                    !p.kind[i as usize].is_fluid()
+                        && (self.all_rows || near[i as usize].load(Ordering::Relaxed))
+                })
+                .collect(),
+        );
+        self.lists = NeighbourLists::merge(fluid, walls);
         self.reference = p.pos.clone();
         self.rebuilds += 1;
     }
