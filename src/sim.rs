@@ -195,6 +195,8 @@ pub struct Simulation {
     /// Keep a copy of each step's pressure system in `last_system` (for solver benchmarks).
     pub record_system: bool,
     pub last_system: Option<PressureSystem>,
+    /// Multigrid hierarchies built so far (once per `reuse_steps` steps at best).
+    pub hierarchy_builds: u64,
 }
 
 /// Coarse levels kept between steps, with the identity of the unknowns they were built for (list rebuilds
@@ -239,6 +241,7 @@ impl Simulation {
             upper: UpperTriangle::default(),
             previous_pressure: Vec::new(),
             hierarchy: None,
+            hierarchy_builds: 0,
             record_system: false,
             last_system: None,
             params,
@@ -584,6 +587,7 @@ impl Simulation {
                     None => true,
                 };
                 if fresh {
+                    self.hierarchy_builds += 1;
                     let at = unknown_positions();
                     // The first Galerkin product reads the upper triangle (no full rows are built).
                     self.hierarchy = Some(CachedHierarchy {
@@ -764,22 +768,29 @@ impl Simulation {
 
         let m = rho * g.volume;
         let scene = &self.scene;
-        let (ke, vmax, outside) = (0..n)
+        // Sums per fixed chunk of particles, added in chunk order: the kinetic energy is the same to the
+        // bit whatever the threads did (a rayon `reduce` adds in the order work was split).
+        const CHUNK: usize = 4096;
+        let (ke, vmax, outside) = (0..n.div_ceil(CHUNK))
             .into_par_iter()
-            .filter(|&i| p.kind[i].is_fluid())
-            .map(|i| {
-                let v = &p.vel[i];
-                let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-                (
-                    0.5 * m * v2,
-                    v2.sqrt(),
-                    usize::from(!scene.in_tank(&p.pos[i])),
-                )
+            .map(|c| {
+                let mut acc = (0.0, 0.0f64, 0);
+                for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                    if p.kind[i].is_fluid() {
+                        let v = &p.vel[i];
+                        let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                        acc.0 += 0.5 * m * v2;
+                        acc.1 = acc.1.max(v2.sqrt());
+                        acc.2 += usize::from(!scene.in_tank(&p.pos[i]));
+                    }
+                }
+                acc
             })
-            .reduce(
-                || (0.0, 0.0, 0),
-                |a, b| (a.0 + b.0, a.1.max(b.1), a.2 + b.2),
-            );
+            .collect::<Vec<_>>()
+            .into_iter()
+            .fold((0.0, 0.0f64, 0), |a, b| {
+                (a.0 + b.0, a.1.max(b.1), a.2 + b.2)
+            });
         let t5 = Instant::now();
         self.times.neighbours += t1 - t0;
         self.times.pairs += t2 - t1;
