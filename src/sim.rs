@@ -199,19 +199,12 @@ pub struct Simulation {
     pub hierarchy_builds: u64,
 }
 
-/// Coarse levels kept between steps, with the identity of the unknowns they were built for (list rebuilds
-/// so far, a hash of the unknown rows) and the step they were built at.
+/// Coarse levels kept between steps, with the particle ids of the unknowns they are labelled for, in
+/// unknown order, and the step they were built at.
 struct CachedHierarchy {
     h: Hierarchy,
-    key: (u64, u64),
+    ids: Vec<u32>,
     built: u64,
-}
-
-/// FNV-1a hash of a list of indices.
-fn fnv(v: &[u32]) -> u64 {
-    v.iter().fold(0xcbf2_9ce4_8422_2325, |h, &x| {
-        (h ^ x as u64).wrapping_mul(0x100_0000_01b3)
-    })
 }
 
 /// One step's pressure system as the solver saw it.
@@ -577,14 +570,33 @@ impl Simulation {
                 self.params.solver.max_iterations,
             );
             if self.params.solver.preconditioner == PreconditionerKind::Multigrid && !near_closed {
-                // The coarse levels are kept while the unknowns are the same particles in the same
-                // order (no list rebuild, the same active walls), for up to `reuse_steps` steps.
-                let key = (self.search.rebuilds, fnv(&unknown_rows));
-                let fresh = match &self.hierarchy {
-                    Some(c) => {
-                        c.key != key || self.steps - c.built >= self.params.multigrid.reuse_steps
+                // The coarse levels are kept for up to `reuse_steps` steps. When active walls join or
+                // leave the solve, or a list rebuild reorders the particles, they are relabelled by
+                // particle id (Hierarchy::relabel) rather than built anew.
+                let ids_now: Vec<u32> = unknown_rows
+                    .iter()
+                    .map(|&r| ids[rows[r as usize] as usize])
+                    .collect();
+                let fresh = match &mut self.hierarchy {
+                    Some(c) if self.steps - c.built < self.params.multigrid.reuse_steps => {
+                        c.ids != ids_now
+                            && !{
+                                let top = c.ids.iter().chain(&ids_now).copied().max().unwrap_or(0);
+                                let mut old_of_id =
+                                    vec![solver::multigrid::OUTSIDE; top as usize + 1];
+                                for (u, &id) in c.ids.iter().enumerate() {
+                                    old_of_id[id as usize] = u as u32;
+                                }
+                                let map: Vec<u32> =
+                                    ids_now.iter().map(|&id| old_of_id[id as usize]).collect();
+                                let done = c.h.relabel(&map);
+                                if done {
+                                    c.ids = ids_now.clone();
+                                }
+                                done
+                            }
                     }
-                    None => true,
+                    _ => true,
                 };
                 if fresh {
                     self.hierarchy_builds += 1;
@@ -592,7 +604,7 @@ impl Simulation {
                     // The first Galerkin product reads the upper triangle (no full rows are built).
                     self.hierarchy = Some(CachedHierarchy {
                         h: Hierarchy::from_upper(&up, &at, g.spacing, &self.params.multigrid),
-                        key,
+                        ids: ids_now,
                         built: self.steps,
                     });
                 }

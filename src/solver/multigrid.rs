@@ -62,6 +62,9 @@ impl Default for MultigridOptions {
     }
 }
 
+/// Label of a fine node that belongs to no aggregate ([`Hierarchy::relabel`]).
+pub const OUTSIDE: u32 = u32::MAX;
+
 /// The aggregates of one level: fine node -> coarse node, and each coarse node's fine members.
 struct Transfer {
     agg: Vec<u32>,
@@ -125,13 +128,51 @@ impl Transfer {
         });
     }
 
-    /// z += P zc.
+    /// z += P zc (a node outside every aggregate, [`Hierarchy::relabel`], gets nothing).
     fn prolong_add(&self, zc: &[f64], z: &mut [f64]) {
         for_chunks(z, VECTOR, |base, zs| {
             for (zi, &c) in zs.iter_mut().zip(&self.agg[base..]) {
-                *zi += zc[c as usize];
+                if c != OUTSIDE {
+                    *zi += zc[c as usize];
+                }
             }
         });
+    }
+
+    /// The same aggregates over relabelled nodes: new node u is old node `old_of_new[u]`, or a node the
+    /// aggregates never held (`OUTSIDE`), which stays outside them. Old nodes without a new label drop out.
+    fn relabelled(&self, old_of_new: &[u32]) -> Transfer {
+        let nc = self.coarse_len();
+        let agg: Vec<u32> = old_of_new
+            .iter()
+            .map(|&o| {
+                if o == OUTSIDE {
+                    OUTSIDE
+                } else {
+                    self.agg[o as usize]
+                }
+            })
+            .collect();
+        let mut start = vec![0usize; nc + 1];
+        for &c in agg.iter().filter(|&&c| c != OUTSIDE) {
+            start[c as usize + 1] += 1;
+        }
+        for c in 0..nc {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut members = vec![0u32; start[nc]];
+        for (i, &c) in agg.iter().enumerate() {
+            if c != OUTSIDE {
+                members[fill[c as usize]] = i as u32;
+                fill[c as usize] += 1;
+            }
+        }
+        Transfer {
+            agg,
+            start,
+            members,
+        }
     }
 
     /// The Galerkin coarse matrix P^T A P of a matrix given by its upper triangle, without its full rows.
@@ -402,6 +443,28 @@ impl Hierarchy {
     /// Number of unknowns of the fine level it was built for.
     pub fn fine_len(&self) -> usize {
         self.fine_len
+    }
+
+    /// The same coarse levels for a new set of fine unknowns: unknown u of the new set is unknown
+    /// `old_of_new[u]` of the old one, or [`OUTSIDE`] for one the hierarchy never held, which then belongs
+    /// to no aggregate (it is only smoothed). Old unknowns without a new label drop out of their
+    /// aggregates. The coarse matrices are kept, so they are those of the old unknowns: like a hierarchy
+    /// reused for a later matrix (`MultigridOptions::reuse_steps`), the V-cycle stays a symmetric
+    /// preconditioner and CG still solves the new system to its tolerance, in a few more iterations when
+    /// the sets differ much. The time loop relabels when active walls join or leave the solve and when the
+    /// neighbour search reorders the particles, instead of building new levels each time.
+    ///
+    /// Returns false, and changes nothing, for a hierarchy without coarse levels: its one level is the
+    /// old fine matrix itself, factorised.
+    pub fn relabel(&mut self, old_of_new: &[u32]) -> bool {
+        match self.transfer.first_mut() {
+            Some(t) => {
+                *t = t.relabelled(old_of_new);
+                self.fine_len = old_of_new.len();
+                true
+            }
+            None => false,
+        }
     }
 }
 
@@ -695,6 +758,111 @@ mod tests {
             assert_eq!(u.asymmetry(), 0.0);
         }
         assert_eq!(full.coarsest.is_some(), up.coarsest.is_some());
+    }
+
+    /// The matrix whose unknown k is unknown `old[k]` of `a`.
+    fn reordered(a: &SymMatrix, old: &[u32]) -> SymMatrix {
+        let mut new_of_old = vec![0u32; old.len()];
+        for (k, &o) in old.iter().enumerate() {
+            new_of_old[o as usize] = k as u32;
+        }
+        let (mut diag, mut offsets, mut col, mut val) =
+            (Vec::new(), vec![0], Vec::new(), Vec::new());
+        for &o in old {
+            let o = o as usize;
+            diag.push(a.diag[o]);
+            for e in a.start[o]..a.end[o] {
+                col.push(new_of_old[a.col[e] as usize]);
+                val.push(a.val[e]);
+            }
+            offsets.push(col.len());
+        }
+        SymMatrix::from_csr(diag, offsets, col, val)
+    }
+
+    #[test]
+    fn a_relabelled_hierarchy_is_the_same_preconditioner_for_reordered_unknowns() {
+        let (a, pos) = poisson(8);
+        let n = a.n();
+        let opts = MultigridOptions {
+            coarsest_size: 4,
+            ..Default::default()
+        };
+        let h = Hierarchy::new(&a, &pos, 1.0, &opts);
+        let mg = Multigrid::new(&a, &h, opts);
+        // A reordering that mixes the aggregates: new unknown k is old unknown (k * 37) mod n.
+        let old: Vec<u32> = (0..n).map(|k| ((k * 37) % n) as u32).collect();
+        let mut h2 = Hierarchy::new(&a, &pos, 1.0, &opts);
+        assert!(h2.relabel(&old));
+        let b = reordered(&a, &old);
+        let mg2 = Multigrid::new(&b, &h2, opts);
+        let r: Vec<f64> = (0..n).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
+        let (mut z, mut z2) = (vec![0.0; n], vec![0.0; n]);
+        mg.apply(&r, &mut z);
+        let r2: Vec<f64> = old.iter().map(|&o| r[o as usize]).collect();
+        mg2.apply(&r2, &mut z2);
+        let scale = z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (k, &o) in old.iter().enumerate() {
+            assert!(
+                (z2[k] - z[o as usize]).abs() <= 1e-12 * scale,
+                "unknown {k}: {} against {}",
+                z2[k],
+                z[o as usize]
+            );
+        }
+    }
+
+    #[test]
+    fn unknowns_new_to_a_hierarchy_leave_it_symmetric_and_cg_converging() {
+        let (a, pos) = poisson(10);
+        let n = a.n();
+        let opts = MultigridOptions {
+            coarsest_size: 4,
+            ..Default::default()
+        };
+        let fresh = Hierarchy::new(&a, &pos, 1.0, &opts);
+        // One unknown in ten is new to the hierarchy (like walls that just joined the solve).
+        let mut h = Hierarchy::new(&a, &pos, 1.0, &opts);
+        let map: Vec<u32> = (0..n as u32)
+            .map(|k| if k % 10 == 3 { OUTSIDE } else { k })
+            .collect();
+        assert!(h.relabel(&map));
+        let mg = Multigrid::new(&a, &h, opts);
+        // M^-1 symmetric: s . M^-1 t = t . M^-1 s.
+        let s: Vec<f64> = (0..n).map(|i| ((i * 31) % 17) as f64 - 8.0).collect();
+        let t: Vec<f64> = (0..n).map(|i| ((i * 53) % 11) as f64 - 5.0).collect();
+        let (mut ms, mut mt) = (vec![0.0; n], vec![0.0; n]);
+        mg.apply(&s, &mut ms);
+        mg.apply(&t, &mut mt);
+        let (st, ts) = (super::super::dot(&s, &mt), super::super::dot(&t, &ms));
+        assert!(
+            (st - ts).abs() <= 1e-12 * st.abs().max(ts.abs()),
+            "{st} against {ts}"
+        );
+        let mut x_f = vec![0.0; n];
+        let sf = pcg_with(
+            &a,
+            &Multigrid::new(&a, &fresh, opts),
+            &s,
+            &mut x_f,
+            1e-10,
+            500,
+        );
+        let mut x = vec![0.0; n];
+        let sr = pcg_with(&a, &mg, &s, &mut x, 1e-10, 500);
+        assert!(sf.converged && sr.converged, "{sf:?} {sr:?}");
+        let err = (0..n).map(|i| (x[i] - x_f[i]).abs()).fold(0.0, f64::max);
+        let scale = x_f.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(
+            err < 1e-8 * scale,
+            "solutions differ by {err} (scale {scale})"
+        );
+        assert!(
+            sr.iterations <= 2 * sf.iterations,
+            "relabelled {} against fresh {} iterations",
+            sr.iterations,
+            sf.iterations
+        );
     }
 
     #[test]
