@@ -177,6 +177,8 @@ pub struct Simulation {
     npairs: Vec<u32>,
     /// `fixed_pairs[row]` of those pairs are with fixed candidates and kept between rebuilds.
     fixed_pairs: Vec<u32>,
+    /// Per list row, the explicit viscous sum of a fluid row, taken with its pairs (compute_pairs).
+    viscous_sums: Vec<[f64; 3]>,
     /// Particle index -> list row (u32::MAX if none).
     row_of: Vec<u32>,
     /// Particle index -> pressure unknown (u32::MAX if none).
@@ -220,6 +222,17 @@ pub struct PressureSystem {
 
 const NONE: u32 = u32::MAX;
 
+/// Velocity of particle j as the viscous term of eq. 5 sees it: its own for fluid, the prescribed one for
+/// the gate, rest for walls and obstacles (no slip).
+#[inline]
+fn wall_velocity(kind: &[Kind], vel: &[[f64; 3]], gate: [f64; 3], j: usize) -> [f64; 3] {
+    match kind[j] {
+        Kind::Fluid => vel[j],
+        Kind::Gate => gate,
+        _ => [0.0; 3],
+    }
+}
+
 impl Simulation {
     pub fn new(params: Params, scene: Scene) -> Simulation {
         let (lo, hi) = scene.domain(params.geometry.re);
@@ -249,6 +262,7 @@ impl Simulation {
             pairs: Vec::new(),
             npairs: Vec::new(),
             fixed_pairs: Vec::new(),
+            viscous_sums: Vec::new(),
             row_of: Vec::new(),
             unknown_of: Vec::new(),
             gate_velocity: [0.0; 3],
@@ -309,25 +323,55 @@ impl Simulation {
     /// The pairs of a wall row with its fixed candidates (walls, obstacles) lead its list and do not change
     /// between list rebuilds, so they are computed only when `all` (after a rebuild); a scene's walls are
     /// most of its rows, and most of their pairs are with other walls.
-    fn compute_pairs(&mut self, all: bool) {
+    ///
+    /// With `viscous`, a fluid row also sums its explicit viscous term (eq. 5) over the pairs as they are
+    /// made, sum_j (v_j - v_i) dS_ij / r_ij, into `viscous_sums`: the same sum, in the same order, as a
+    /// separate pass over the stored pairs would give, without reading them back.
+    fn compute_pairs(&mut self, all: bool, viscous: bool) {
         let g = self.params.geometry;
         let lists = &self.search.lists;
-        let pos = &self.scene.particles.pos;
+        let p = &self.scene.particles;
+        let (pos, vel, kind) = (&p.pos, &p.vel, &p.kind);
+        let gate = self.gate_velocity;
         self.pairs.resize(lists.candidates.len(), Pair::default());
         self.npairs.resize(lists.rows.len(), 0);
         self.fixed_pairs.resize(lists.rows.len(), 0);
+        self.viscous_sums.resize(lists.rows.len(), [0.0; 3]);
         split_rows(&mut self.pairs, &lists.start)
             .into_par_iter()
             .zip(
                 self.npairs
                     .par_iter_mut()
-                    .zip(self.fixed_pairs.par_iter_mut()),
+                    .zip(self.fixed_pairs.par_iter_mut())
+                    .zip(self.viscous_sums.par_iter_mut()),
             )
             .enumerate()
-            .for_each(|(r, (out, (count, nfixed)))| {
+            .for_each(|(r, (out, ((count, nfixed), visc)))| {
                 let i = lists.rows[r] as usize;
                 let xi = &pos[i];
                 let cands = &lists.candidates[lists.start[r]..lists.start[r + 1]];
+                let (fixed, moving) = cands.split_at(lists.fixed[r] as usize);
+                if viscous && kind[i].is_fluid() {
+                    // A fluid row has no fixed candidates: only wall and obstacle rows list them.
+                    let vi = &vel[i];
+                    let mut s = [0.0; 3];
+                    let mut k = 0;
+                    for &j in cands {
+                        if let Some(q) = method::pair(&g, xi, &pos[j as usize], j) {
+                            out[k] = q;
+                            k += 1;
+                            let vj = wall_velocity(kind, vel, gate, j as usize);
+                            let w = q.ds * q.inv_r;
+                            for c in 0..3 {
+                                s[c] += w * (vj[c] - vi[c]);
+                            }
+                        }
+                    }
+                    *nfixed = 0;
+                    *count = k as u32;
+                    *visc = s;
+                    return;
+                }
                 let mut k = 0;
                 let mut add = |cs: &[u32], k: &mut usize| {
                     for &j in cs {
@@ -337,7 +381,6 @@ impl Simulation {
                         }
                     }
                 };
-                let (fixed, moving) = cands.split_at(lists.fixed[r] as usize);
                 if all {
                     add(fixed, &mut k);
                     *nfixed = k as u32;
@@ -399,10 +442,16 @@ impl Simulation {
             }
         }
         let t1 = Instant::now();
+        let scheme = if self.params.nu == 0.0 && self.params.skips.inviscid_viscosity {
+            ViscosityScheme::Off
+        } else {
+            self.params.method.viscosity
+        };
         self.compute_pairs(
             rebuilt
                 || !self.params.skips.fixed_pairs
                 || self.fixed_pairs.len() != self.search.lists.rows.len(),
+            scheme == ViscosityScheme::Explicit,
         );
         let t2 = Instant::now();
 
@@ -446,11 +495,6 @@ impl Simulation {
             }
         }
         let mut viscosity_iterations = 0;
-        let scheme = if self.params.nu == 0.0 && self.params.skips.inviscid_viscosity {
-            ViscosityScheme::Off
-        } else {
-            self.params.method.viscosity
-        };
         match scheme {
             ViscosityScheme::Off => {}
             ViscosityScheme::Explicit => self.explicit_viscosity(dt, &mut vstar),
@@ -829,27 +873,14 @@ impl Simulation {
     fn explicit_viscosity(&self, dt: f64, vstar: &mut [[f64; 3]]) {
         let g = self.params.geometry;
         let c = dt * self.params.nu / g.volume;
-        let v = &self.scene.particles.vel;
         let kind = &self.scene.particles.kind;
         let row_of = &self.row_of;
-        let gate = self.gate_velocity;
-        let wall_v = |j: usize| match kind[j] {
-            Kind::Fluid => v[j],
-            Kind::Gate => gate,
-            _ => [0.0; 3],
-        };
+        // The sums over the pairs were taken as the pairs were made (compute_pairs).
         vstar.par_iter_mut().enumerate().for_each(|(i, vs)| {
             if !kind[i].is_fluid() {
                 return;
             }
-            let mut s = [0.0; 3];
-            for q in self.row_pairs(row_of[i] as usize) {
-                let vj = wall_v(q.j as usize);
-                let w = q.ds * q.inv_r;
-                for k in 0..3 {
-                    s[k] += w * (vj[k] - v[i][k]);
-                }
-            }
+            let s = &self.viscous_sums[row_of[i] as usize];
             for k in 0..3 {
                 vs[k] += c * s[k];
             }
