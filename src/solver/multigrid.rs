@@ -43,8 +43,8 @@ pub struct MultigridOptions {
     /// and positive definite because the smoother's matrix keeps the diagonal and drops only off-diagonal
     /// entries of a diagonally dominant matrix (Gershgorin: lambda_max(D^-1 A') <= 2 for omega = 1).
     pub smoother_drop: f64,
-    /// The time loop keeps the coarse levels for up to this many steps while the unknowns stay the same
-    /// particles in the same order (1: rebuilt every step). See [`Hierarchy`].
+    /// The time loop keeps the coarse levels for up to this many steps (1: rebuilt every step),
+    /// relabelled by particle id when the unknowns change ([`Hierarchy::relabel`]). See [`Hierarchy`].
     pub reuse_steps: u64,
 }
 
@@ -302,9 +302,10 @@ impl Transfer {
 /// The coarse levels of the multigrid: the aggregates, the Galerkin matrices and the coarsest level's
 /// Cholesky factor. They depend on the fine matrix only through the Galerkin products, so a hierarchy built
 /// from one step's matrix, with the smoother on the current fine matrix, is still a symmetric
-/// positive-definite preconditioner for the next steps' matrices as long as the unknowns are the same
-/// particles in the same order: the solution is unchanged, CG only needs a few more iterations as the
-/// particles move (`MultigridOptions::reuse_steps`).
+/// positive-definite preconditioner for the next steps' matrices: the solution is unchanged, CG only needs
+/// a few more iterations as the particles move (`MultigridOptions::reuse_steps`). When the unknowns
+/// change (walls join or leave the solve, the particles are reordered), [`Hierarchy::relabel`] carries the
+/// aggregates over to the new ones.
 pub struct Hierarchy {
     fine_len: usize,
     /// Stored entries of the fine matrix it was built for, diagonal included.
