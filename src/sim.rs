@@ -65,7 +65,9 @@ pub struct Params {
     pub method: MethodOptions,
     pub solver: SolverOptions,
     pub time: TimeSpec,
-    /// Verlet skin of the neighbour lists, m.
+    /// Verlet skin of the neighbour lists, m: 0.45 D. The lists are rebuilt once a particle has moved half
+    /// of it; on the X4 dam break a skin of 0.45 D instead of 0.3 D rebuilt them 90 times in 2000 steps
+    /// instead of 133, for about 14 % more candidates per row (reports/performance/README.md).
     pub skin: f64,
     /// What the step leaves out because the scene does not need it (all on by default).
     pub skips: Skips,
@@ -114,7 +116,7 @@ impl Params {
             method: case.method.clone(),
             solver: case.solver.clone(),
             time: case.time.clone(),
-            skin: 0.3 * d,
+            skin: 0.45 * d,
             skips: Skips::default(),
             multigrid: MultigridOptions::default(),
         }
