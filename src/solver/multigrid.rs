@@ -92,27 +92,32 @@ impl Transfer {
             })
             .collect();
         let nc = coarse_keys.len();
+        (Transfer::from_agg(agg, nc), coarse_keys)
+    }
+
+    /// The transfer of the map fine node -> coarse node `agg` onto `nc` coarse nodes, with each coarse
+    /// node's members in fine order; nodes labelled `OUTSIDE` are members of none.
+    fn from_agg(agg: Vec<u32>, nc: usize) -> Transfer {
         let mut start = vec![0usize; nc + 1];
-        for &c in &agg {
+        for &c in agg.iter().filter(|&&c| c != OUTSIDE) {
             start[c as usize + 1] += 1;
         }
         for c in 0..nc {
             start[c + 1] += start[c];
         }
         let mut fill = start.clone();
-        let mut members = vec![0u32; agg.len()];
+        let mut members = vec![0u32; start[nc]];
         for (i, &c) in agg.iter().enumerate() {
-            members[fill[c as usize]] = i as u32;
-            fill[c as usize] += 1;
+            if c != OUTSIDE {
+                members[fill[c as usize]] = i as u32;
+                fill[c as usize] += 1;
+            }
         }
-        (
-            Transfer {
-                agg,
-                start,
-                members,
-            },
-            coarse_keys,
-        )
+        Transfer {
+            agg,
+            start,
+            members,
+        }
     }
 
     /// rc = P^T r: the sum over each aggregate.
@@ -142,7 +147,6 @@ impl Transfer {
     /// The same aggregates over relabelled nodes: new node u is old node `old_of_new[u]`, or a node the
     /// aggregates never held (`OUTSIDE`), which stays outside them. Old nodes without a new label drop out.
     fn relabelled(&self, old_of_new: &[u32]) -> Transfer {
-        let nc = self.coarse_len();
         let agg: Vec<u32> = old_of_new
             .iter()
             .map(|&o| {
@@ -153,26 +157,7 @@ impl Transfer {
                 }
             })
             .collect();
-        let mut start = vec![0usize; nc + 1];
-        for &c in agg.iter().filter(|&&c| c != OUTSIDE) {
-            start[c as usize + 1] += 1;
-        }
-        for c in 0..nc {
-            start[c + 1] += start[c];
-        }
-        let mut fill = start.clone();
-        let mut members = vec![0u32; start[nc]];
-        for (i, &c) in agg.iter().enumerate() {
-            if c != OUTSIDE {
-                members[fill[c as usize]] = i as u32;
-                fill[c as usize] += 1;
-            }
-        }
-        Transfer {
-            agg,
-            start,
-            members,
-        }
+        Transfer::from_agg(agg, self.coarse_len())
     }
 
     /// The Galerkin coarse matrix P^T A P of a matrix given by its upper triangle, without its full rows.
