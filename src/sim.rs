@@ -211,6 +211,27 @@ struct CachedHierarchy {
     built: u64,
 }
 
+impl CachedHierarchy {
+    /// Makes the levels serve the unknowns whose particle ids are `ids`, in unknown order, relabelling
+    /// them if the unknowns changed; false if they cannot (a hierarchy without coarse levels).
+    fn follow(&mut self, ids: &[u32]) -> bool {
+        if self.ids == ids {
+            return true;
+        }
+        let top = self.ids.iter().chain(ids).copied().max().unwrap_or(0);
+        let mut old_of_id = vec![solver::multigrid::OUTSIDE; top as usize + 1];
+        for (u, &id) in self.ids.iter().enumerate() {
+            old_of_id[id as usize] = u as u32;
+        }
+        let map: Vec<u32> = ids.iter().map(|&id| old_of_id[id as usize]).collect();
+        let done = self.h.relabel(&map);
+        if done {
+            self.ids = ids.to_vec();
+        }
+        done
+    }
+}
+
 /// One step's pressure system as the solver saw it.
 #[derive(Debug, Clone)]
 pub struct PressureSystem {
@@ -625,22 +646,7 @@ impl Simulation {
                     .collect();
                 let fresh = match &mut self.hierarchy {
                     Some(c) if self.steps - c.built < self.params.multigrid.reuse_steps => {
-                        c.ids != ids_now
-                            && !{
-                                let top = c.ids.iter().chain(&ids_now).copied().max().unwrap_or(0);
-                                let mut old_of_id =
-                                    vec![solver::multigrid::OUTSIDE; top as usize + 1];
-                                for (u, &id) in c.ids.iter().enumerate() {
-                                    old_of_id[id as usize] = u as u32;
-                                }
-                                let map: Vec<u32> =
-                                    ids_now.iter().map(|&id| old_of_id[id as usize]).collect();
-                                let done = c.h.relabel(&map);
-                                if done {
-                                    c.ids = ids_now.clone();
-                                }
-                                done
-                            }
+                        !c.follow(&ids_now)
                     }
                     _ => true,
                 };
