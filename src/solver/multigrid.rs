@@ -746,6 +746,18 @@ mod tests {
         assert_eq!(full.coarsest.is_some(), up.coarsest.is_some());
     }
 
+    /// max_i |v_i|.
+    fn max_abs(v: &[f64]) -> f64 {
+        v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+    }
+
+    /// max_i |a_i - b_i|.
+    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+    }
+
     /// The matrix whose unknown k is unknown `old[k]` of `a`.
     fn reordered(a: &SymMatrix, old: &[u32]) -> SymMatrix {
         let mut new_of_old = vec![0u32; old.len()];
@@ -787,7 +799,7 @@ mod tests {
         mg.apply(&r, &mut z);
         let r2: Vec<f64> = old.iter().map(|&o| r[o as usize]).collect();
         mg2.apply(&r2, &mut z2);
-        let scale = z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let scale = max_abs(&z);
         for (k, &o) in old.iter().enumerate() {
             assert!(
                 (z2[k] - z[o as usize]).abs() <= 1e-12 * scale,
@@ -837,8 +849,7 @@ mod tests {
         let mut x = vec![0.0; n];
         let sr = pcg_with(&a, &mg, &s, &mut x, 1e-10, 500);
         assert!(sf.converged && sr.converged, "{sf:?} {sr:?}");
-        let err = (0..n).map(|i| (x[i] - x_f[i]).abs()).fold(0.0, f64::max);
-        let scale = x_f.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let (err, scale) = (max_diff(&x, &x_f), max_abs(&x_f));
         assert!(
             err < 1e-8 * scale,
             "solutions differ by {err} (scale {scale})"
@@ -870,8 +881,7 @@ mod tests {
         let mut x_m = vec![0.0; n];
         let sm = pcg_with(&a, &mg, &b, &mut x_m, 1e-10, 5000);
         assert!(sj.converged && sm.converged, "{sj:?} {sm:?}");
-        let err = (0..n).map(|i| (x_j[i] - x_m[i]).abs()).fold(0.0, f64::max);
-        let scale = x_j.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let (err, scale) = (max_diff(&x_j, &x_m), max_abs(&x_j));
         assert!(
             err < 1e-7 * scale,
             "solutions differ by {err} (scale {scale})"
