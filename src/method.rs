@@ -307,6 +307,47 @@ pub fn pair(g: &Geometry, xi: &[f64; 3], xj: &[f64; 3], j: u32) -> Option<Pair> 
     })
 }
 
+/// Writes the pairs of i with those of `cands` within r_e into `out[k..]`, in candidate order, and returns
+/// the new count: the same pairs, to the bit, as [`pair`] on each candidate. `out` must have room for one
+/// slot per candidate after `k` (the padded slots of a neighbour list).
+///
+/// Two passes: the first keeps each in-range candidate's j and r^2 without a branch (a slot is written for
+/// every candidate and kept by advancing the count), the second computes r, 1/r and dS_ij for the kept
+/// ones. About a third of a list's candidates are beyond r_e, in no order a branch predictor can learn;
+/// one pass that branched on each cost a mispredicted branch every few candidates, and with it the
+/// square root, division and surface-area polynomial already under way for the following ones.
+#[inline]
+pub fn append_pairs(
+    g: &Geometry,
+    xi: &[f64; 3],
+    pos: &[[f64; 3]],
+    cands: &[u32],
+    out: &mut [Pair],
+    k: usize,
+) -> usize {
+    let re2 = g.re * g.re;
+    let out = &mut out[k..k + cands.len()];
+    let mut kept = 0;
+    for &j in cands {
+        let xj = &pos[j as usize];
+        let d = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
+        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        // The slot holds r^2 in place of 1/r until the second pass.
+        out[kept] = Pair {
+            j,
+            inv_r: r2,
+            ds: 0.0,
+        };
+        kept += usize::from(r2 < re2 && r2 != 0.0);
+    }
+    for q in &mut out[..kept] {
+        let r = q.inv_r.sqrt();
+        q.inv_r = 1.0 / r;
+        q.ds = g.surface_area(r);
+    }
+    k + kept
+}
+
 #[inline]
 fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
@@ -627,6 +668,46 @@ mod tests {
         let (nab, nba) = (pab.n(&a, &pos), pba.n(&b, &pos));
         for k in 0..3 {
             assert!((nab[k] + nba[k]).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn appended_pairs_are_those_of_each_candidate_in_order() {
+        let g = Geometry::new(Dimension::Three, 0.02, 3.1, AngleFunction::Arcsin);
+        // Candidates on a jittered lattice out to 4 D, some beyond r_e, one at i's own position.
+        let xi = [0.0; 3];
+        let mut pos = vec![xi];
+        let mut seed = 12345u64;
+        let mut jitter = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.4 * g.spacing
+        };
+        for a in -4..=4 {
+            for b in -4..=4 {
+                for c in -4..=4 {
+                    let o = [a as f64, b as f64, c as f64].map(|v| v * g.spacing);
+                    pos.push([o[0] + jitter(), o[1] + jitter(), o[2] + jitter()]);
+                }
+            }
+        }
+        pos.push(xi);
+        let cands: Vec<u32> = (1..pos.len() as u32).rev().collect();
+        let expected: Vec<Pair> = cands
+            .iter()
+            .filter_map(|&j| pair(&g, &xi, &pos[j as usize], j))
+            .collect();
+        assert!(expected.len() > 100 && expected.len() < cands.len() / 2);
+        // Behind two slots already filled, as a wall row's moving pairs follow its fixed ones.
+        let mut out = vec![Pair::default(); 2 + cands.len()];
+        let k = append_pairs(&g, &xi, &pos, &cands, &mut out, 2);
+        assert_eq!(k - 2, expected.len());
+        for (a, b) in out[2..k].iter().zip(&expected) {
+            assert_eq!(
+                (a.j, a.inv_r.to_bits(), a.ds.to_bits()),
+                (b.j, b.inv_r.to_bits(), b.ds.to_bits())
+            );
         }
     }
 }

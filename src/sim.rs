@@ -349,7 +349,7 @@ impl Simulation {
     ///
     /// With `viscous`, a fluid row also sums its explicit viscous term (eq. 5) over the pairs as they are
     /// made, sum_j (v_j - v_i) dS_ij / r_ij, into `viscous_sums`: the same sum, in the same order, as a
-    /// separate pass over the stored pairs would give, without reading them back.
+    /// separate pass over the stored pairs would give, while the row's pairs are still in cache.
     fn compute_pairs(&mut self, all: bool, viscous: bool) {
         let g = self.params.geometry;
         let lists = &self.search.lists;
@@ -378,16 +378,12 @@ impl Simulation {
                     // A fluid row has no fixed candidates: only wall and obstacle rows list them.
                     let vi = &vel[i];
                     let mut s = [0.0; 3];
-                    let mut k = 0;
-                    for &j in cands {
-                        if let Some(q) = method::pair(&g, xi, &pos[j as usize], j) {
-                            out[k] = q;
-                            k += 1;
-                            let vj = wall_velocity(kind, vel, gate, j as usize);
-                            let w = q.ds * q.inv_r;
-                            for c in 0..3 {
-                                s[c] += w * (vj[c] - vi[c]);
-                            }
+                    let k = method::append_pairs(&g, xi, pos, cands, out, 0);
+                    for q in &out[..k] {
+                        let vj = wall_velocity(kind, vel, gate, q.j as usize);
+                        let w = q.ds * q.inv_r;
+                        for c in 0..3 {
+                            s[c] += w * (vj[c] - vi[c]);
                         }
                     }
                     *nfixed = 0;
@@ -395,23 +391,14 @@ impl Simulation {
                     *visc = s;
                     return;
                 }
-                let mut k = 0;
-                let mut add = |cs: &[u32], k: &mut usize| {
-                    for &j in cs {
-                        if let Some(p) = method::pair(&g, xi, &pos[j as usize], j) {
-                            out[*k] = p;
-                            *k += 1;
-                        }
-                    }
-                };
-                if all {
-                    add(fixed, &mut k);
+                let k = if all {
+                    let k = method::append_pairs(&g, xi, pos, fixed, out, 0);
                     *nfixed = k as u32;
+                    k
                 } else {
-                    k = *nfixed as usize;
-                }
-                add(moving, &mut k);
-                *count = k as u32;
+                    *nfixed as usize
+                };
+                *count = method::append_pairs(&g, xi, pos, moving, out, k) as u32;
             });
     }
 
