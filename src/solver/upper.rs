@@ -279,16 +279,29 @@ impl UpperTriangle {
                 .zip(self.blocks.par_iter())
                 .for_each(|((ys, buf), blk)| run((ys, buf, blk)));
         }
-        // 2. y_i += the buffers of the blocks above row i that reach it, in block order.
-        for (b, blk) in self.blocks.iter().enumerate() {
-            let buf = &bufs[b];
-            if !buf.is_empty() {
-                let target = &mut y[blk.hi..blk.reach];
-                for_chunks(target, MATRIX_ROWS, |base, ts| {
-                    for (k, t) in ts.iter_mut().enumerate() {
-                        *t += buf[base + k];
+        // 2. y_i += the buffers of the blocks above row i that reach it, in block order: one pass over the
+        //    rows the buffers cover (one wait for the pool at most, not one per block), on the calling
+        //    thread when the buffers are short, as the vector operations of a CG step are.
+        let first = self.blocks.iter().map(|b| b.hi).min().unwrap_or(0);
+        let last = self.blocks.iter().map(|b| b.reach).max().unwrap_or(0);
+        if last > first {
+            let covered: usize = self.blocks.iter().map(|b| b.reach - b.hi).sum();
+            let blocks = &self.blocks;
+            let bufs = &bufs;
+            let add = |base: usize, ts: &mut [f64]| {
+                let (lo, hi) = (first + base, first + base + ts.len());
+                for (blk, buf) in blocks.iter().zip(bufs) {
+                    let (s, e) = (blk.hi.max(lo), blk.reach.min(hi));
+                    for i in s..e {
+                        ts[i - lo] += buf[i - blk.hi];
                     }
-                });
+                }
+            };
+            let target = &mut y[first..last];
+            if covered < super::VECTOR {
+                add(0, target);
+            } else {
+                for_chunks(target, MATRIX_ROWS, add);
             }
         }
         *self.scratch.lock().unwrap_or_else(|e| e.into_inner()) = bufs;
