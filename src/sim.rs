@@ -192,6 +192,8 @@ pub struct Simulation {
     /// Storage of the pressure matrix, reused between steps.
     /// The pressure matrix's upper triangle, as the solve reads it.
     upper: UpperTriangle,
+    /// The same without its small entries, for the multigrid's smoother (its storage reused).
+    smoother: UpperTriangle,
     /// Pressure of the step before the last, by particle id (NaN where unknown), for the warm start.
     previous_pressure: Vec<f64>,
     /// The multigrid's coarse levels and when they were built.
@@ -268,6 +270,7 @@ impl Simulation {
         Simulation {
             speed_limit,
             upper: UpperTriangle::default(),
+            smoother: UpperTriangle::default(),
             previous_pressure: Vec::new(),
             hierarchy: None,
             hierarchy_builds: 0,
@@ -648,7 +651,13 @@ impl Simulation {
                     });
                 }
                 let h = &self.hierarchy.as_ref().expect("built above").h;
-                let mg = Multigrid::with_upper(&up, h, self.params.multigrid);
+                let opts = self.params.multigrid;
+                let mg = if opts.smoother_drop > 0.0 {
+                    up.without_small_into(opts.smoother_drop, &mut self.smoother);
+                    Multigrid::with_smoother(&self.smoother, h, opts)
+                } else {
+                    Multigrid::with_upper(&up, h, opts)
+                };
                 solver::pcg_with(&up, &mg, &rhs, &mut x, tol, max_iter)
             } else {
                 solver::pcg_with(&up, &Jacobi::new(&up.diag), &rhs, &mut x, tol, max_iter)

@@ -497,6 +497,17 @@ impl<'a> Multigrid<'a> {
         }
     }
 
+    /// The same with the smoother's matrix given: `smoother` is the current fine matrix without its small
+    /// entries ([`UpperTriangle::without_small_into`] with [`MultigridOptions::smoother_drop`]), kept by
+    /// the caller so that its storage serves every step.
+    pub fn with_smoother(
+        smoother: &'a UpperTriangle,
+        h: &'a Hierarchy,
+        opts: MultigridOptions,
+    ) -> Multigrid<'a> {
+        Self::build(Fine::Borrowed(smoother), h, opts)
+    }
+
     fn build(fine: Fine<'a>, h: &'a Hierarchy, opts: MultigridOptions) -> Multigrid<'a> {
         let f = match &fine {
             Fine::Borrowed(u) => *u,

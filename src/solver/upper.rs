@@ -134,40 +134,45 @@ impl UpperTriangle {
     /// The same matrix without the entries |A_ij| < theta sqrt(A_ii A_jj) (the diagonal kept), for a
     /// smoother: the far pairs of the method's wide stencil carry small weights.
     pub fn without_small(&self, theta: f64) -> UpperTriangle {
+        let mut out = UpperTriangle::default();
+        self.without_small_into(theta, &mut out);
+        out
+    }
+
+    /// [`UpperTriangle::without_small`] into `out`, whose storage is reused (the time loop drops the
+    /// small entries of every step's matrix: fresh storage would be fresh pages to fault in each time).
+    pub fn without_small_into(&self, theta: f64, out: &mut UpperTriangle) {
         let d = &self.diag;
-        let blocks = self
-            .blocks
-            .par_iter()
-            .map(|b| {
-                let mut out = Block {
-                    lo: b.lo,
-                    hi: b.hi,
-                    offsets: Vec::with_capacity(b.offsets.len()),
-                    col: Vec::with_capacity(b.col.len() / 4),
-                    val: Vec::with_capacity(b.col.len() / 4),
-                    reach: 0,
-                };
-                out.offsets.push(0);
+        out.diag.clear();
+        out.diag.extend_from_slice(d);
+        out.blocks.resize_with(self.blocks.len(), Block::default);
+        out.blocks
+            .par_iter_mut()
+            .zip(self.blocks.par_iter())
+            .for_each(|(o, b)| {
+                o.lo = b.lo;
+                o.hi = b.hi;
+                // Each entry is written to the next free slot and kept by advancing the count, without
+                // a branch: which entries are kept follows no pattern a branch predictor can learn.
+                o.col.resize(b.col.len(), 0);
+                o.val.resize(b.col.len(), 0.0);
+                o.offsets.clear();
+                o.offsets.push(0);
+                let mut k = 0;
                 for i in b.lo..b.hi {
                     let (s, e) = (b.offsets[i - b.lo], b.offsets[i - b.lo + 1]);
                     let keep = theta * theta * d[i];
                     for (&j, &v) in b.col[s..e].iter().zip(&b.val[s..e]) {
-                        if v * v >= keep * d[j as usize] {
-                            out.col.push(j);
-                            out.val.push(v);
-                        }
+                        o.col[k] = j;
+                        o.val[k] = v;
+                        k += usize::from(v * v >= keep * d[j as usize]);
                     }
-                    out.offsets.push(out.col.len());
+                    o.offsets.push(k);
                 }
-                out.set_reach();
-                out
-            })
-            .collect();
-        UpperTriangle {
-            diag: self.diag.clone(),
-            blocks,
-            scratch: Mutex::new(Vec::new()),
-        }
+                o.col.truncate(k);
+                o.val.truncate(k);
+                o.set_reach();
+            });
     }
 
     /// Stored entries (the strict upper triangle).
