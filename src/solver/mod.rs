@@ -23,12 +23,19 @@ pub struct SymMatrix {
 pub(crate) const CHUNK: usize = 1024;
 
 /// Shortest output processed in parallel by a loop over matrix rows (about 100 multiply-adds per element
-/// in 3D). Shorter ones run on the calling thread: waking the pool costs tens of microseconds, more than
-/// the work (the multigrid's coarse levels, small 2D systems).
-pub(crate) const MATRIX_ROWS: usize = 4 * CHUNK;
-/// The same for element-wise vector operations (a few flops per element): a CG step has half a dozen of
-/// them, and below this length each would wait longer for the pool than it computes.
-pub(crate) const VECTOR: usize = 128 * CHUNK;
+/// in 3D); shorter ones run on the calling thread.
+///
+/// Low, so that a solve keeps the pool's other worker busy. The time loop runs on a thread of the pool,
+/// and while its parallel loops follow each other closely, the other worker is awake and a loop costs
+/// little more than the work (15 000 entries: 2.6 us against 2.5 us on the calling thread). Every loop
+/// left on the calling thread is time in which the other worker goes to sleep, and waking it costs
+/// 12-16 us after 20-100 us of serial work: with the V-cycle's coarse levels and CG's vector operations
+/// on the calling thread, the V-cycle took as long on two threads as on one
+/// (reports/performance/README.md, sixth round). Which loops run in parallel changes no result: each
+/// output element, and each chunk of a sum, is computed the same way either way.
+pub(crate) const MATRIX_ROWS: usize = CHUNK;
+/// The same for element-wise vector operations (a few flops per element).
+pub(crate) const VECTOR: usize = 2 * CHUNK;
 
 /// Calls `f(first_index, chunk)` on consecutive chunks of `out`, in parallel when `out` has at least
 /// `min_parallel` elements ([`MATRIX_ROWS`] or [`VECTOR`]).

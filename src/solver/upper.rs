@@ -13,9 +13,12 @@ use crate::neighbours::split_ranges;
 use rayon::prelude::*;
 use std::sync::Mutex;
 
-/// Blocks of rows of a product on systems of at least [`MATRIX_ROWS`] rows (smaller ones have one).
+/// Blocks of rows of a product on systems of at least [`BLOCK_ROWS`] rows (smaller ones have one).
 /// Fixed, not the number of threads, so that results do not depend on the machine.
 const BLOCKS: usize = 4;
+/// See [`BLOCKS`]. The blocks set the order of the sums, so this is not [`MATRIX_ROWS`], which only
+/// says which loops run in parallel.
+const BLOCK_ROWS: usize = 4 * super::CHUNK;
 
 /// One block of rows lo..hi, with its own compact storage: the time loop fills the blocks in parallel,
 /// each on its own, so that no pass over the rows is needed to place them.
@@ -79,7 +82,7 @@ impl UpperTriangle {
         row: impl Fn(usize, &mut RowEntries, &mut T) -> f64 + Sync,
     ) {
         assert_eq!(out.len(), n, "one output per row");
-        let nb = if n < MATRIX_ROWS { 1 } else { BLOCKS };
+        let nb = if n < BLOCK_ROWS { 1 } else { BLOCKS };
         self.blocks.resize_with(nb, Block::default);
         self.blocks.truncate(nb);
         self.diag.resize(n, 0.0);
@@ -388,7 +391,7 @@ mod tests {
                     .map(|(e, s)| e - s)
                     .sum::<usize>()
             );
-            if n >= MATRIX_ROWS {
+            if n >= BLOCK_ROWS {
                 assert_eq!(u.blocks.len(), BLOCKS);
                 assert!(
                     u.blocks[..BLOCKS - 1].iter().all(|b| b.reach > b.hi),
