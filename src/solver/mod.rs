@@ -22,23 +22,77 @@ pub struct SymMatrix {
 
 pub(crate) const CHUNK: usize = 1024;
 
-/// Shortest output processed in parallel by a loop over matrix rows (about 100 multiply-adds per element
-/// in 3D); shorter ones run on the calling thread.
-///
-/// Low, so that a solve keeps the pool's other worker busy. The time loop runs on a thread of the pool,
-/// and while its parallel loops follow each other closely, the other worker is awake and a loop costs
-/// little more than the work (15 000 entries: 2.6 us against 2.5 us on the calling thread). Every loop
-/// left on the calling thread is time in which the other worker goes to sleep, and waking it costs
-/// 12-16 us after 20-100 us of serial work: with the V-cycle's coarse levels and CG's vector operations
-/// on the calling thread, the V-cycle took as long on two threads as on one
-/// (reports/performance/README.md, sixth round). Which loops run in parallel changes no result: each
-/// output element, and each chunk of a sum, is computed the same way either way.
-pub(crate) const MATRIX_ROWS: usize = CHUNK;
-/// The same for element-wise vector operations (a few flops per element).
-pub(crate) const VECTOR: usize = 2 * CHUNK;
+/// The shortest outputs a solver loop processes in parallel: matrix rows (about 100 multiply-adds per
+/// element in 3D), and elements of a vector operation (a few flops each). Shorter ones run on the
+/// calling thread.
+#[derive(Debug, Clone, Copy)]
+struct Grain {
+    matrix_rows: usize,
+    vector: usize,
+}
+
+/// The grain of small systems, and of everything outside a large one's solve: waking the pool costs
+/// tens of microseconds, more than a short loop's work (the coarse levels of small 2D systems).
+const COARSE_GRAIN: Grain = Grain {
+    matrix_rows: 4 * CHUNK,
+    vector: 128 * CHUNK,
+};
+
+/// The grain inside the solve of a system of at least [`FINE_GRAIN_UNKNOWNS`] unknowns: every loop of
+/// two chunks or more. The time loop runs on a thread of the pool, and while its parallel loops follow
+/// each other closely the other worker stays awake, so a loop costs little more than its work (15 000
+/// entries: 2.6 us against 2.5 us on the calling thread). Each loop left on the calling thread is time
+/// in which the other worker goes to sleep, and waking it costs 12-16 us after 20-100 us of serial work:
+/// with the V-cycle's coarse levels and CG's vector operations on the calling thread, the X4 V-cycle took
+/// as long on two threads as on one (reports/performance/README.md, sixth round). A system of 2 500
+/// unknowns (X2) solved 20 % slower at this grain: its loops are too short for the hand-overs.
+const FINE_GRAIN: Grain = Grain {
+    matrix_rows: CHUNK,
+    vector: 2 * CHUNK,
+};
+
+/// See [`FINE_GRAIN`].
+const FINE_GRAIN_UNKNOWNS: usize = 8 * CHUNK;
+
+thread_local! {
+    /// The grain of the solver loops started from this thread. Which loops run in parallel changes no
+    /// result: each output element, and each chunk of a sum, is computed the same way either way.
+    static GRAIN: std::cell::Cell<Grain> = const { std::cell::Cell::new(COARSE_GRAIN) };
+}
+
+/// Shortest output processed in parallel by a loop over matrix rows ([`Grain`]).
+#[inline]
+pub(crate) fn matrix_rows() -> usize {
+    GRAIN.with(|g| g.get().matrix_rows)
+}
+
+/// The same for element-wise vector operations.
+#[inline]
+pub(crate) fn vector_len() -> usize {
+    GRAIN.with(|g| g.get().vector)
+}
+
+/// Sets the grain for the solve of a system of `n` unknowns, until dropped.
+struct GrainScope(Grain);
+
+impl GrainScope {
+    fn for_system(n: usize) -> GrainScope {
+        let old = GRAIN.with(|g| g.get());
+        if n >= FINE_GRAIN_UNKNOWNS {
+            GRAIN.with(|g| g.set(FINE_GRAIN));
+        }
+        GrainScope(old)
+    }
+}
+
+impl Drop for GrainScope {
+    fn drop(&mut self) {
+        GRAIN.with(|g| g.set(self.0));
+    }
+}
 
 /// Calls `f(first_index, chunk)` on consecutive chunks of `out`, in parallel when `out` has at least
-/// `min_parallel` elements ([`MATRIX_ROWS`] or [`VECTOR`]).
+/// `min_parallel` elements ([`matrix_rows`] or [`vector_len`]).
 #[inline]
 pub(crate) fn for_chunks<T: Send>(
     out: &mut [T],
@@ -89,7 +143,7 @@ impl SymMatrix {
 
     /// y = A x, rows in parallel.
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
-        for_chunks(y, MATRIX_ROWS, |base, ys| {
+        for_chunks(y, matrix_rows(), |base, ys| {
             for (k, yi) in ys.iter_mut().enumerate() {
                 *yi = self.row_times(base + k, x);
             }
@@ -98,7 +152,7 @@ impl SymMatrix {
 
     /// y = A x, returning x . y (fixed-order reduction).
     pub fn mul_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
-        for_chunks_sum(y, MATRIX_ROWS, |base, ys| {
+        for_chunks_sum(y, matrix_rows(), |base, ys| {
             let mut acc = 0.0;
             for (k, yi) in ys.iter_mut().enumerate() {
                 let i = base + k;
@@ -112,7 +166,7 @@ impl SymMatrix {
 
     /// r = b - A x, rows in parallel.
     pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
-        for_chunks(r, MATRIX_ROWS, |base, rs| {
+        for_chunks(r, matrix_rows(), |base, rs| {
             for (k, ri) in rs.iter_mut().enumerate() {
                 let i = base + k;
                 *ri = b[i] - self.row_times(i, x);
@@ -201,7 +255,7 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
         a[r.clone()].iter().zip(&b[r]).map(|(p, q)| p * q).sum()
     };
     let chunks = a.len().div_ceil(CHUNK);
-    let parts: Vec<f64> = if a.len() < VECTOR {
+    let parts: Vec<f64> = if a.len() < vector_len() {
         (0..chunks).map(chunk).collect()
     } else {
         (0..chunks).into_par_iter().map(chunk).collect()
@@ -272,7 +326,7 @@ impl Jacobi {
 
 impl Preconditioner for Jacobi {
     fn apply(&self, r: &[f64], z: &mut [f64]) {
-        for_chunks(z, VECTOR, |base, zs| {
+        for_chunks(z, vector_len(), |base, zs| {
             for (k, zk) in zs.iter_mut().enumerate() {
                 *zk = r[base + k] * self.inv_d[base + k];
             }
@@ -304,6 +358,7 @@ pub fn pcg_with(
     max_iter: usize,
 ) -> SolveStats {
     let n = a.n();
+    let _grain = GrainScope::for_system(n);
     let bnorm = dot(b, b).sqrt();
     if n == 0 || bnorm == 0.0 {
         x.iter_mut().for_each(|v| *v = 0.0);
@@ -334,12 +389,12 @@ pub fn pcg_with(
         }
         let alpha = rz / pq;
         // x += alpha p; then r -= alpha q and the new r . r in one pass.
-        for_chunks(x, VECTOR, |base, xs| {
+        for_chunks(x, vector_len(), |base, xs| {
             for (k, xk) in xs.iter_mut().enumerate() {
                 *xk += alpha * p[base + k];
             }
         });
-        let rr = for_chunks_sum(&mut r, VECTOR, |base, rs| {
+        let rr = for_chunks_sum(&mut r, vector_len(), |base, rs| {
             let mut acc = 0.0;
             for (k, rk) in rs.iter_mut().enumerate() {
                 *rk -= alpha * q[base + k];
@@ -356,7 +411,7 @@ pub fn pcg_with(
         let rz_new = dot(&r, &z);
         let beta = rz_new / rz;
         rz = rz_new;
-        for_chunks(&mut p, VECTOR, |base, ps| {
+        for_chunks(&mut p, vector_len(), |base, ps| {
             for (k, pk) in ps.iter_mut().enumerate() {
                 *pk = z[base + k] + beta * *pk;
             }
@@ -426,5 +481,51 @@ mod tests {
         let mut x = vec![3.0; a.n()];
         let st = pcg(&a, &vec![0.0; a.n()], &mut x, 1e-10, 10);
         assert!(st.converged && x.iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn the_grain_sets_which_loops_run_in_parallel_not_their_results() {
+        // Run on a pool of two threads, so that the fine grain's loops are split.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let a = grid_matrix(100, 0.1);
+            let n = a.n();
+            assert!(n >= FINE_GRAIN_UNKNOWNS);
+            let u = upper::UpperTriangle::new(&a);
+            let b: Vec<f64> = (0..n)
+                .map(|i| ((i * 7919) % 1009) as f64 / 1009.0 - 0.5)
+                .collect();
+            let run = || {
+                let (mut y, mut w) = (vec![0.0; n], vec![0.0; n]);
+                a.mul(&b, &mut y);
+                u.mul(&b, &mut w);
+                let mut x = vec![0.0; n];
+                let st = pcg_with(&u, &Jacobi::new(&a.diag), &b, &mut x, 1e-10, 500);
+                (y, w, dot(&b, &b).to_bits(), x, st.iterations)
+            };
+            let coarse = run();
+            assert_eq!(matrix_rows(), COARSE_GRAIN.matrix_rows);
+            let fine = {
+                let _g = GrainScope::for_system(n);
+                assert_eq!((matrix_rows(), vector_len()), (CHUNK, 2 * CHUNK));
+                run()
+            };
+            assert_eq!(
+                vector_len(),
+                COARSE_GRAIN.vector,
+                "the scope restores the grain"
+            );
+            assert_eq!(coarse.0, fine.0);
+            assert_eq!(coarse.1, fine.1);
+            assert_eq!(coarse.2, fine.2);
+            assert_eq!(coarse.3, fine.3);
+            assert_eq!(coarse.4, fine.4);
+            // A small system keeps the coarse grain.
+            let _g = GrainScope::for_system(FINE_GRAIN_UNKNOWNS - 1);
+            assert_eq!(matrix_rows(), COARSE_GRAIN.matrix_rows);
+        });
     }
 }

@@ -14,7 +14,7 @@
 //! V-cycle costs little more than its fine-level sweeps.
 
 use super::upper::UpperTriangle;
-use super::{for_chunks, inverse_diagonal, Preconditioner, SymMatrix, VECTOR};
+use super::{for_chunks, inverse_diagonal, vector_len, Preconditioner, SymMatrix};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -122,7 +122,7 @@ impl Transfer {
 
     /// rc = P^T r: the sum over each aggregate.
     fn restrict(&self, r: &[f64], rc: &mut [f64]) {
-        for_chunks(rc, VECTOR, |base, out| {
+        for_chunks(rc, vector_len(), |base, out| {
             for (k, v) in out.iter_mut().enumerate() {
                 let cc = base + k;
                 *v = self.members[self.start[cc]..self.start[cc + 1]]
@@ -135,7 +135,7 @@ impl Transfer {
 
     /// z += P zc (a node outside every aggregate, [`Hierarchy::relabel`], gets nothing).
     fn prolong_add(&self, zc: &[f64], z: &mut [f64]) {
-        for_chunks(z, VECTOR, |base, zs| {
+        for_chunks(z, vector_len(), |base, zs| {
             for (zi, &c) in zs.iter_mut().zip(&self.agg[base..]) {
                 if c != OUTSIDE {
                     *zi += zc[c as usize];
@@ -584,7 +584,7 @@ impl<'a> Multigrid<'a> {
         self.residual(level, r, z, tmp);
         let (w, d) = (self.opts.jacobi_weight, self.inv_d(level));
         let tmp = &*tmp;
-        for_chunks(z, VECTOR, |base, zs| {
+        for_chunks(z, vector_len(), |base, zs| {
             for (k, zk) in zs.iter_mut().enumerate() {
                 *zk += w * d[base + k] * tmp[base + k];
             }
@@ -594,7 +594,7 @@ impl<'a> Multigrid<'a> {
     /// z = omega D^-1 r: the first sweep from z = 0.
     fn first_sweep(&self, level: usize, r: &[f64], z: &mut [f64]) {
         let (w, d) = (self.opts.jacobi_weight, self.inv_d(level));
-        for_chunks(z, VECTOR, |base, zs| {
+        for_chunks(z, vector_len(), |base, zs| {
             for (k, zk) in zs.iter_mut().enumerate() {
                 *zk = w * d[base + k] * r[base + k];
             }

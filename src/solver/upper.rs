@@ -8,7 +8,7 @@
 //! each block adds the transposed products that fall below its rows into its own buffer, and the buffers
 //! are added in block order, so the result does not depend on the number of threads.
 
-use super::{for_chunks, SymMatrix, MATRIX_ROWS};
+use super::{for_chunks, matrix_rows, SymMatrix};
 use crate::neighbours::split_ranges;
 use rayon::prelude::*;
 use std::sync::Mutex;
@@ -16,8 +16,8 @@ use std::sync::Mutex;
 /// Blocks of rows of a product on systems of at least [`BLOCK_ROWS`] rows (smaller ones have one).
 /// Fixed, not the number of threads, so that results do not depend on the machine.
 const BLOCKS: usize = 4;
-/// See [`BLOCKS`]. The blocks set the order of the sums, so this is not [`MATRIX_ROWS`], which only
-/// says which loops run in parallel.
+/// See [`BLOCKS`]. The blocks set the order of the sums, so this is not [`super::matrix_rows`],
+/// which only says which loops run in parallel.
 const BLOCK_ROWS: usize = 4 * super::CHUNK;
 
 /// One block of rows lo..hi, with its own compact storage: the time loop fills the blocks in parallel,
@@ -306,10 +306,10 @@ impl UpperTriangle {
                 }
             };
             let target = &mut y[first..last];
-            if covered < super::VECTOR {
+            if covered < super::vector_len() {
                 add(0, target);
             } else {
-                for_chunks(target, MATRIX_ROWS, add);
+                for_chunks(target, matrix_rows(), add);
             }
         }
         *self.scratch.lock().unwrap_or_else(|e| e.into_inner()) = bufs;
@@ -324,7 +324,7 @@ impl UpperTriangle {
     /// r = b - A x.
     pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
         self.mul(x, r);
-        for_chunks(r, super::VECTOR, |base, rs| {
+        for_chunks(r, super::vector_len(), |base, rs| {
             for (k, rk) in rs.iter_mut().enumerate() {
                 *rk = b[base + k] - *rk;
             }
