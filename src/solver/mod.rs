@@ -491,9 +491,11 @@ mod tests {
             .build()
             .unwrap();
         pool.install(|| {
-            let a = grid_matrix(100, 0.1);
+            // Below FINE_GRAIN_UNKNOWNS, so that CG's own scope keeps whichever grain it is given, and
+            // of several chunks, so that the fine grain splits the vector operations.
+            let a = grid_matrix(80, 0.1);
             let n = a.n();
-            assert!(n >= FINE_GRAIN_UNKNOWNS);
+            assert!(n < FINE_GRAIN_UNKNOWNS && n >= 4 * CHUNK);
             let u = upper::UpperTriangle::new(&a);
             let b: Vec<f64> = (0..n)
                 .map(|i| ((i * 7919) % 1009) as f64 / 1009.0 - 0.5)
@@ -509,7 +511,7 @@ mod tests {
             let coarse = run();
             assert_eq!(matrix_rows(), COARSE_GRAIN.matrix_rows);
             let fine = {
-                let _g = GrainScope::for_system(n);
+                let _g = GrainScope::for_system(FINE_GRAIN_UNKNOWNS);
                 assert_eq!((matrix_rows(), vector_len()), (CHUNK, 2 * CHUNK));
                 run()
             };
