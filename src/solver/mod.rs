@@ -495,7 +495,7 @@ mod tests {
             // of several chunks, so that the fine grain splits the vector operations.
             let a = grid_matrix(80, 0.1);
             let n = a.n();
-            assert!(n < FINE_GRAIN_UNKNOWNS && n >= 4 * CHUNK);
+            assert!((4 * CHUNK..FINE_GRAIN_UNKNOWNS).contains(&n));
             let u = upper::UpperTriangle::new(&a);
             let b: Vec<f64> = (0..n)
                 .map(|i| ((i * 7919) % 1009) as f64 / 1009.0 - 0.5)
