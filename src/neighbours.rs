@@ -179,31 +179,39 @@ impl NeighbourSearch {
         }
         let reach = self.re + self.skin;
         let reach2 = reach * reach;
+        // The neighbour cells are visited in the order of their Morton keys, which is the order of their
+        // particles in memory: each list comes out in ascending particle order. The pairs of a row then
+        // read the positions and velocities forwards, and its upper-triangle entries (j > i) are the tail
+        // of the list, so the assembly's test j > i changes once per list, not at random.
         let visit = |i: usize, f: &mut dyn FnMut(usize)| {
             let x = &p.pos[i];
             let c = self.cell_of(x);
             let lo = c.map(|v| v.saturating_sub(1));
             let hi = [0, 1, 2].map(|k| (c[k] + 1).min(self.dims[k] - 1));
+            let mut cells = [(0u64, 0usize); 27];
+            let mut nc = 0;
             for cz in lo[2]..=hi[2] {
                 for cy in lo[1]..=hi[1] {
                     for cx in lo[0]..=hi[0] {
                         let l = self.linear([cx, cy, cz]);
-                        let s = cell_start[l];
-                        if s == u32::MAX {
-                            continue;
+                        if cell_start[l] != u32::MAX {
+                            cells[nc] = (morton([cx, cy, cz]), l);
+                            nc += 1;
                         }
-                        for j in s as usize..cell_end[l] as usize {
-                            if j == i {
-                                continue;
-                            }
-                            let y = &p.pos[j];
-                            let r2 = (y[0] - x[0]).powi(2)
-                                + (y[1] - x[1]).powi(2)
-                                + (y[2] - x[2]).powi(2);
-                            if r2 < reach2 {
-                                f(j);
-                            }
-                        }
+                    }
+                }
+            }
+            let cells = &mut cells[..nc];
+            cells.sort_unstable_by_key(|&(key, _)| key);
+            for &(_, l) in cells.iter() {
+                for j in cell_start[l] as usize..cell_end[l] as usize {
+                    if j == i {
+                        continue;
+                    }
+                    let y = &p.pos[j];
+                    let r2 = (y[0] - x[0]).powi(2) + (y[1] - x[1]).powi(2) + (y[2] - x[2]).powi(2);
+                    if r2 < reach2 {
+                        f(j);
                     }
                 }
             }
@@ -343,6 +351,12 @@ mod tests {
         for (r, &i) in l.rows.iter().enumerate() {
             let i = i as usize;
             let mut got: Vec<u32> = l.candidates[l.start[r]..l.start[r + 1]].to_vec();
+            // Ascending particle order, in each of the two runs (fixed candidates, then the others).
+            let (fixed, moving) = got.split_at(l.fixed[r] as usize);
+            assert!(
+                fixed.windows(2).all(|w| w[0] < w[1]) && moving.windows(2).all(|w| w[0] < w[1]),
+                "row {r}: candidates out of order"
+            );
             got.sort();
             let want: Vec<u32> = (0..p.len())
                 .filter(|&j| {
