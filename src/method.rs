@@ -263,30 +263,73 @@ pub fn reference_alpha(dim: Dimension, re_over_d: f64, angle: AngleFunction) -> 
 /// One neighbour pair (i, j) with r_ij < r_e, seen from i: precomputed once per step and reused by every
 /// operator (divergence, matrix, gradient, viscosity). The unit vector n_ij is not stored (it is recomputed
 /// from the positions, which keeps the pair list small: the step is bound by memory traffic).
+///
+/// 1/r_ij and dS_ij are computed in double precision and stored in single: a pair is 12 bytes instead of
+/// 24, and the pair lists are the step's largest stream of memory (written by the pair phase, read by the
+/// assembly and the gradient). The rounding, a relative 6e-8 on each, is the same for (i, j) and (j, i),
+/// so the matrix stays symmetric and the fluxes antisymmetric; the operators are exact for linear fields
+/// to about 1e-7 of their terms instead of 1e-13, five orders below the method's discretization error
+/// (percent at these resolutions). Every sum over pairs is still done in double precision.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Pair {
     /// Index of j.
     pub j: u32,
     /// 1 / r_ij, 1/m.
-    pub inv_r: f64,
-    /// dS_ij of eq. 7.
-    pub ds: f64,
+    inv_r: f32,
+    /// dS_ij of eq. 7, m^2 (3D) or m (2D).
+    ds: f32,
 }
 
 impl Pair {
+    /// The pair from its double-precision geometry.
+    #[inline]
+    pub fn new(j: u32, inv_r: f64, ds: f64) -> Pair {
+        Pair {
+            j,
+            inv_r: inv_r as f32,
+            ds: ds as f32,
+        }
+    }
+    /// A slot that holds j and r^2 (the first pass of [`append_pairs`]): the two f32 fields carry the
+    /// f64's bits, so r is computed from the exact r^2.
+    #[inline]
+    fn holding_r2(j: u32, r2: f64) -> Pair {
+        let b = r2.to_bits();
+        Pair {
+            j,
+            inv_r: f32::from_bits((b >> 32) as u32),
+            ds: f32::from_bits(b as u32),
+        }
+    }
+    /// The r^2 of [`Pair::holding_r2`].
+    #[inline]
+    fn held_r2(&self) -> f64 {
+        f64::from_bits(u64::from(self.inv_r.to_bits()) << 32 | u64::from(self.ds.to_bits()))
+    }
+    /// 1 / r_ij, 1/m.
+    #[inline]
+    pub fn inv_r(&self) -> f64 {
+        f64::from(self.inv_r)
+    }
+    /// dS_ij of eq. 7.
+    #[inline]
+    pub fn ds(&self) -> f64 {
+        f64::from(self.ds)
+    }
     /// r_ij, m.
     #[inline]
     pub fn r(&self) -> f64 {
-        1.0 / self.inv_r
+        1.0 / self.inv_r()
     }
     /// n_ij = (r_j - r_i) / r_ij.
     #[inline]
     pub fn n(&self, xi: &[f64; 3], pos: &[[f64; 3]]) -> [f64; 3] {
         let xj = &pos[self.j as usize];
+        let inv_r = self.inv_r();
         [
-            (xj[0] - xi[0]) * self.inv_r,
-            (xj[1] - xi[1]) * self.inv_r,
-            (xj[2] - xi[2]) * self.inv_r,
+            (xj[0] - xi[0]) * inv_r,
+            (xj[1] - xi[1]) * inv_r,
+            (xj[2] - xi[2]) * inv_r,
         ]
     }
 }
@@ -300,11 +343,7 @@ pub fn pair(g: &Geometry, xi: &[f64; 3], xj: &[f64; 3], j: u32) -> Option<Pair> 
         return None;
     }
     let r = r2.sqrt();
-    Some(Pair {
-        j,
-        inv_r: 1.0 / r,
-        ds: g.surface_area(r),
-    })
+    Some(Pair::new(j, 1.0 / r, g.surface_area(r)))
 }
 
 /// Writes the pairs of i with those of `cands` within r_e into `out[k..]`, in candidate order, and returns
@@ -332,18 +371,12 @@ pub fn append_pairs(
         let xj = &pos[j as usize];
         let d = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
         let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        // The slot holds r^2 in place of 1/r until the second pass.
-        out[kept] = Pair {
-            j,
-            inv_r: r2,
-            ds: 0.0,
-        };
+        out[kept] = Pair::holding_r2(j, r2);
         kept += usize::from(r2 < re2 && r2 != 0.0);
     }
     for q in &mut out[..kept] {
-        let r = q.inv_r.sqrt();
-        q.inv_r = 1.0 / r;
-        q.ds = g.surface_area(r);
+        let r = q.held_r2().sqrt();
+        *q = Pair::new(q.j, 1.0 / r, g.surface_area(r));
     }
     k + kept
 }
@@ -356,7 +389,7 @@ fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
 /// Coverage S_i = sum_j dS_ij (METHOD.md section 2).
 #[inline]
 pub fn coverage(pairs: &[Pair]) -> f64 {
-    pairs.iter().map(|p| p.ds).sum()
+    pairs.iter().map(|p| p.ds()).sum()
 }
 
 /// Vector coverage S_vec_i = sum_j n_ij dS_ij.
@@ -365,7 +398,7 @@ pub fn coverage_vector(pairs: &[Pair], xi: &[f64; 3], pos: &[[f64; 3]]) -> [f64;
     for p in pairs {
         let n = p.n(xi, pos);
         for (sk, nk) in s.iter_mut().zip(n) {
-            *sk += nk * p.ds;
+            *sk += nk * p.ds();
         }
     }
     s
@@ -393,7 +426,7 @@ pub fn divergence(
         }
         let uj = &u[j];
         let du = [uj[0] - ui[0], uj[1] - ui[1], uj[2] - ui[2]];
-        s += dot(&du, &p.n(xi, pos)) * p.ds * p.inv_r;
+        s += dot(&du, &p.n(xi, pos)) * p.ds() * p.inv_r();
     }
     g.radius * s
 }
@@ -413,12 +446,12 @@ pub fn gradient(
 ) -> [f64; 3] {
     let mut s = [0.0; 3];
     for q in pairs {
-        let mut lambda = g.radius * q.inv_r;
+        let mut lambda = g.radius * q.inv_r();
         if clamp_lambda && lambda > 1.0 {
             lambda = 1.0;
         }
         let face = pi + lambda * (p[q.j as usize] - pi);
-        let f = face * q.ds;
+        let f = face * q.ds();
         let n = q.n(xi, pos);
         s[0] += f * n[0];
         s[1] += f * n[1];
@@ -447,7 +480,7 @@ pub fn laplacian(
 ) -> f64 {
     let mut s = 0.0;
     for q in pairs {
-        s += g.kappa(form, q.inv_r) * (p[q.j as usize] - pi) * q.ds;
+        s += g.kappa(form, q.inv_r()) * (p[q.j as usize] - pi) * q.ds();
     }
     if fluid {
         s -= pi * free_surface_term(g, coverage(pairs));
@@ -485,7 +518,9 @@ mod tests {
     /// so K < 0 is a mode that grows at sigma = sqrt(p |K| / (rho D^2)) with no restoring force.
     fn uniform_pressure_stiffness(dim: Dimension, shift: impl Fn([f64; 3]) -> f64) -> f64 {
         let g = Geometry::new(dim, 1.0, 3.1, AngleFunction::Arcsin);
-        let delta = 1e-6;
+        // Small against D, large against the single-precision rounding of dS_ij (6e-8 of it, struct Pair),
+        // which a displacement of 1e-6 D would not dominate.
+        let delta = 1e-4;
         // Particle i (offset 0) moves by +delta.
         let (xs, pairs) = displaced_lattice_pairs(&g, |o| {
             if o == [0.0; 3] {
@@ -561,15 +596,16 @@ mod tests {
             let g = Geometry::new(dim, 0.02, 3.1, AngleFunction::Arcsin);
             let (xs, pairs) = lattice_pairs(&g);
             assert_eq!(pairs.len(), count, "{dim:?}");
+            // Exact to the single-precision storage of dS_ij (struct Pair): 6e-8 of each term.
             let s = coverage(&pairs);
             assert!(
-                (s / g.area - 1.0).abs() < 1e-12,
+                (s / g.area - 1.0).abs() < 1e-7,
                 "{dim:?}: S/A = {}",
                 s / g.area
             );
             let sv = coverage_vector(&pairs, &[0.0; 3], &xs);
-            assert!(sv.iter().all(|c| c.abs() < 1e-12 * g.area), "{sv:?}");
-            assert!(free_surface_term(&g, s).abs() < 1e-9 * g.area / g.radius);
+            assert!(sv.iter().all(|c| c.abs() < 1e-7 * g.area), "{sv:?}");
+            assert!(free_surface_term(&g, s).abs() < 1e-7 * g.area / g.radius);
         }
     }
 
@@ -585,8 +621,13 @@ mod tests {
                 .iter()
                 .map(|x| [a * x[0] + 0.3, b * x[1] - 0.2, c * x[2] + 1.0])
                 .collect();
+            // Exact to the single-precision storage of 1/r and dS (struct Pair): a relative 6e-8 on each
+            // term, about 1e-8 of the result here; 1e-7 of it is allowed.
             let div = divergence(&g, &pairs, &xs[0], &xs, &u[0], &u, |_| true) / g.volume;
-            assert!((div - (a + b + c)).abs() < 1e-10, "{dim:?}: div = {div}");
+            assert!(
+                (div - (a + b + c)).abs() < 1e-7 * (a + b + c),
+                "{dim:?}: div = {div}"
+            );
             // p = p0 + k . x: grad p = k.
             let k = [2.0, -3.0 * third, 5.0];
             let p: Vec<f64> = xs.iter().map(|x| 7.0 + dot(&k, x)).collect();
@@ -594,14 +635,19 @@ mod tests {
             for d in 0..3 {
                 let got = gr[d] / g.volume;
                 assert!(
-                    (got - k[d]).abs() < 1e-9,
+                    (got - k[d]).abs() < 1e-7 * 5.0,
                     "{dim:?} component {d}: {got} vs {}",
                     k[d]
                 );
             }
             // Laplacian of a linear field vanishes (full coverage: no free-surface term).
             let l = laplacian(&g, LaplacianForm::Paper, &pairs, p[0], &p, true);
-            assert!(l.abs() < 1e-9, "{dim:?}: L(linear) = {l}");
+            // To the single-precision storage of the pairs: 1e-6 of the sum of its terms' sizes.
+            let size: f64 = pairs
+                .iter()
+                .map(|q| (q.inv_r() * (p[q.j as usize] - p[0]) * q.ds()).abs())
+                .sum();
+            assert!(l.abs() < 1e-6 * size, "{dim:?}: L(linear) = {l} of {size}");
         }
     }
 
@@ -616,15 +662,16 @@ mod tests {
             let exact = 2.0 * g.volume; // volume integral of d2(x^2)/dx2 = 2
             let paper = laplacian(&g, LaplacianForm::Paper, &pairs, 0.0, &p, true) / exact;
             let c_formula: f64 =
-                pairs.iter().map(|q| q.r() * q.ds).sum::<f64>() / (2.0 * g.radius * g.area);
+                pairs.iter().map(|q| q.r() * q.ds()).sum::<f64>() / (2.0 * g.radius * g.area);
             assert!((paper - c_want).abs() < 1e-3, "{dim:?}: c = {paper}");
             assert!(
                 (c_formula - c_want).abs() < 1e-3,
                 "{dim:?}: formula c = {c_formula}"
             );
             let corrected = laplacian(&g, LaplacianForm::Corrected, &pairs, 0.0, &p, true) / exact;
+            // Exact to the single-precision storage of the pairs (struct Pair).
             assert!(
-                (corrected - 1.0).abs() < 1e-9,
+                (corrected - 1.0).abs() < 1e-7,
                 "{dim:?}: corrected ratio {corrected}"
             );
         }
@@ -662,8 +709,8 @@ mod tests {
         let b = [0.13, 0.19, 0.31];
         let pab = pair(&g, &a, &b, 1).unwrap();
         let pba = pair(&g, &b, &a, 0).unwrap();
-        assert_eq!(pab.ds, pba.ds);
-        assert_eq!(pab.inv_r, pba.inv_r);
+        assert_eq!(pab.ds(), pba.ds());
+        assert_eq!(pab.inv_r(), pba.inv_r());
         let pos = [a, b];
         let (nab, nba) = (pab.n(&a, &pos), pba.n(&b, &pos));
         for k in 0..3 {
@@ -705,8 +752,8 @@ mod tests {
         assert_eq!(k - 2, expected.len());
         for (a, b) in out[2..k].iter().zip(&expected) {
             assert_eq!(
-                (a.j, a.inv_r.to_bits(), a.ds.to_bits()),
-                (b.j, b.inv_r.to_bits(), b.ds.to_bits())
+                (a.j, a.inv_r().to_bits(), a.ds().to_bits()),
+                (b.j, b.inv_r().to_bits(), b.ds().to_bits())
             );
         }
     }

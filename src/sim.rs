@@ -384,7 +384,7 @@ impl Simulation {
                     let k = method::append_pairs(&g, xi, pos, cands, out, 0);
                     for q in &out[..k] {
                         let vj = wall_velocity(kind, vel, gate, q.j as usize);
-                        let w = q.ds * q.inv_r;
+                        let w = q.ds() * q.inv_r();
                         for c in 0..3 {
                             s[c] += w * (vj[c] - vi[c]);
                         }
@@ -421,7 +421,7 @@ impl Simulation {
         for q in pairs {
             let ju = self.unknown_of[q.j as usize];
             if ju != NONE {
-                let w = g.kappa(form, q.inv_r) * q.ds;
+                let w = g.kappa(form, q.inv_r()) * q.ds();
                 entry(ju, -w);
                 diag += w;
             }
@@ -544,17 +544,17 @@ impl Simulation {
                     let j = q.j as usize;
                     let ju = self.unknown_of[j];
                     if ju != NONE {
-                        let w = g.kappa(form, q.inv_r) * q.ds;
+                        let w = g.kappa(form, q.inv_r()) * q.ds();
                         if ju > me {
                             entries.push(ju, -w);
                         }
                         d += w;
                     }
-                    s += q.ds;
+                    s += q.ds();
                     let uj = &vstar[j];
                     let du = [uj[0] - ui[0], uj[1] - ui[1], uj[2] - ui[2]];
                     let n = q.n(xi, pos);
-                    div += (du[0] * n[0] + du[1] * n[1] + du[2] * n[2]) * q.ds * q.inv_r;
+                    div += (du[0] * n[0] + du[1] * n[1] + du[2] * n[2]) * q.ds() * q.inv_r();
                 }
                 surface = method::free_surface_term(&g, s);
                 diag = d + surface;
@@ -907,7 +907,7 @@ impl Simulation {
         let mut wall_term = vec![[0.0; 3]; fluid.len()];
         for (k, &i) in fluid.iter().enumerate() {
             for q in self.row_pairs(self.row_of[i] as usize) {
-                let w = c * q.ds * q.inv_r;
+                let w = c * q.ds() * q.inv_r();
                 diag[k] += w;
                 let j = q.j as usize;
                 if fidx[j] != NONE {
@@ -976,7 +976,7 @@ impl Simulation {
                 return;
             }
             for q in self.row_pairs(row_of[i] as usize) {
-                if q.inv_r * lim <= 1.0 {
+                if q.inv_r() * lim <= 1.0 {
                     continue;
                 }
                 let j = q.j as usize;
