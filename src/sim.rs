@@ -179,6 +179,9 @@ pub struct Simulation {
     npairs: Vec<u32>,
     /// `fixed_pairs[row]` of those pairs are with fixed candidates and kept between rebuilds.
     fixed_pairs: Vec<u32>,
+    /// Per row, how many of its fixed and of its other pairs have j > i: the row's share of the matrix's
+    /// upper triangle, nearly (pairs with inactive walls are counted too), for the assembly's blocks.
+    upper_pairs: Vec<[u32; 2]>,
     /// Per list row, the explicit viscous sum of a fluid row, taken with its pairs (compute_pairs).
     viscous_sums: Vec<[f64; 3]>,
     /// Particle index -> list row (u32::MAX if none).
@@ -288,6 +291,7 @@ impl Simulation {
             pairs: Vec::new(),
             npairs: Vec::new(),
             fixed_pairs: Vec::new(),
+            upper_pairs: Vec::new(),
             viscous_sums: Vec::new(),
             row_of: Vec::new(),
             unknown_of: Vec::new(),
@@ -362,6 +366,7 @@ impl Simulation {
         self.pairs.resize(lists.candidates.len(), Pair::default());
         self.npairs.resize(lists.rows.len(), 0);
         self.fixed_pairs.resize(lists.rows.len(), 0);
+        self.upper_pairs.resize(lists.rows.len(), [0; 2]);
         self.viscous_sums.resize(lists.rows.len(), [0.0; 3]);
         split_rows(&mut self.pairs, &lists.start)
             .into_par_iter()
@@ -369,11 +374,16 @@ impl Simulation {
                 self.npairs
                     .par_iter_mut()
                     .zip(self.fixed_pairs.par_iter_mut())
+                    .zip(self.upper_pairs.par_iter_mut())
                     .zip(self.viscous_sums.par_iter_mut()),
             )
             .enumerate()
-            .for_each(|(r, (out, ((count, nfixed), visc)))| {
+            .for_each(|(r, (out, (((count, nfixed), upper), visc)))| {
                 let i = lists.rows[r] as usize;
+                // The lists are in ascending particle order, in two runs for a wall (fixed candidates,
+                // then the others; NeighbourLists): the pairs with j > i end each run.
+                let above =
+                    |run: &[Pair]| (run.len() - run.partition_point(|q| (q.j as usize) < i)) as u32;
                 let xi = &pos[i];
                 let cands = &lists.candidates[lists.start[r]..lists.start[r + 1]];
                 let (fixed, moving) = cands.split_at(lists.fixed[r] as usize);
@@ -391,17 +401,21 @@ impl Simulation {
                     }
                     *nfixed = 0;
                     *count = k as u32;
+                    *upper = [0, above(&out[..k])];
                     *visc = s;
                     return;
                 }
                 let k = if all {
                     let k = method::append_pairs(&g, xi, pos, fixed, out, 0);
                     *nfixed = k as u32;
+                    upper[0] = above(&out[..k]);
                     k
                 } else {
                     *nfixed as usize
                 };
-                *count = method::append_pairs(&g, xi, pos, moving, out, k) as u32;
+                let end = method::append_pairs(&g, xi, pos, moving, out, k);
+                *count = end as u32;
+                upper[1] = above(&out[k..end]);
             });
     }
 
@@ -525,7 +539,14 @@ impl Simulation {
         // (p_i / R) max(A - S_i, 0), 0 for walls) over the diagonal, 0.3 and more at a free surface.
         let mut up = std::mem::take(&mut self.upper);
         let mut row_out = vec![(0.0, 0.0); nu_count];
-        up.assemble(nu_count, &mut row_out, |me, entries, (b, share)| {
+        // Blocks of about equal shares of the upper triangle: a row's upper entries are its pairs with
+        // j > i, less those with inactive walls.
+        let upper_pairs = &self.upper_pairs;
+        let weight = |me: usize| {
+            let [f, m] = upper_pairs[unknown_rows[me] as usize];
+            (f + m) as usize
+        };
+        up.assemble_weighted(nu_count, weight, &mut row_out, |me, entries, (b, share)| {
             let r = unknown_rows[me] as usize;
             let i = rows[r] as usize;
             let me = me as u32;

@@ -71,13 +71,52 @@ impl RowEntries<'_> {
     }
 }
 
+/// `nb` consecutive ranges of 0..n with about equal sums of `weight` (each range at least one row when
+/// n >= nb): range b ends at the first row whose running sum reaches b + 1 nb-ths of the total.
+fn balanced_bounds(n: usize, nb: usize, weight: impl Fn(usize) -> usize) -> Vec<(usize, usize)> {
+    let total: usize = (0..n).map(&weight).sum();
+    let mut bounds = Vec::with_capacity(nb);
+    let (mut lo, mut acc, mut i) = (0, 0, 0);
+    for b in 0..nb {
+        // The last range takes the rest; each leaves at least a row to each range after it.
+        let hi = if b + 1 == nb {
+            n
+        } else {
+            let goal = total * (b + 1) / nb;
+            while i < n - (nb - 1 - b) && (acc < goal || i <= lo) {
+                acc += weight(i);
+                i += 1;
+            }
+            i
+        };
+        bounds.push((lo, hi));
+        lo = hi;
+    }
+    bounds
+}
+
 impl UpperTriangle {
     /// Fills the matrix of `n` rows: `row(i, entries, out_i)` appends row i's upper entries, fills the
-    /// caller's per-row output `out[i]`, and returns A_ii. Blocks of rows run in parallel; the storage of
-    /// the previous matrix is reused.
+    /// caller's per-row output `out[i]`, and returns A_ii. Blocks of rows of equal row counts run in
+    /// parallel; the storage of the previous matrix is reused.
     pub fn assemble<T: Send>(
         &mut self,
         n: usize,
+        out: &mut [T],
+        row: impl Fn(usize, &mut RowEntries, &mut T) -> f64 + Sync,
+    ) {
+        self.assemble_weighted(n, |_| 1, out, row)
+    }
+
+    /// [`UpperTriangle::assemble`] with blocks of equal total `weight(i)` rather than equal row counts:
+    /// the weight is the caller's estimate of row i's entries. The blocks are the units of work of every
+    /// product, of the assembly and of the smoother's drop, and two threads take four of them: with equal
+    /// row counts, the X4 dam break's first block held 30 % more entries than its last, and the thread
+    /// that took it kept the other waiting (reports/performance/README.md, seventh round).
+    pub fn assemble_weighted<T: Send>(
+        &mut self,
+        n: usize,
+        weight: impl Fn(usize) -> usize,
         out: &mut [T],
         row: impl Fn(usize, &mut RowEntries, &mut T) -> f64 + Sync,
     ) {
@@ -86,7 +125,7 @@ impl UpperTriangle {
         self.blocks.resize_with(nb, Block::default);
         self.blocks.truncate(nb);
         self.diag.resize(n, 0.0);
-        let bounds: Vec<(usize, usize)> = (0..nb).map(|b| (n * b / nb, n * (b + 1) / nb)).collect();
+        let bounds = balanced_bounds(n, nb, weight);
         let diags = split_ranges(&mut self.diag, bounds.iter().copied());
         let outs = split_ranges(out, bounds.iter().copied());
         self.blocks
@@ -439,5 +478,65 @@ mod tests {
         assert!(k
             .iter()
             .all(|(&v, (i, j))| full.get(i, j) == Some(&v) && (i == j || big(v, i, j))));
+    }
+
+    #[test]
+    fn blocks_of_equal_weight_cover_the_rows_and_balance_the_weight() {
+        // Rows whose weight falls from 200 to 1: equal row counts would give the first block about
+        // seven times the weight of the last.
+        let n = 10_000;
+        let w = |i: usize| 200 - 199 * i / (n - 1);
+        let total: usize = (0..n).map(w).sum();
+        let b = balanced_bounds(n, BLOCKS, w);
+        assert_eq!(b.len(), BLOCKS);
+        assert_eq!((b[0].0, b[BLOCKS - 1].1), (0, n));
+        assert!(b.windows(2).all(|p| p[0].1 == p[1].0 && p[0].0 < p[0].1));
+        for &(lo, hi) in &b {
+            let s: usize = (lo..hi).map(w).sum();
+            assert!(
+                s.abs_diff(total / BLOCKS) <= 200,
+                "block {lo}..{hi}: weight {s} against {}",
+                total / BLOCKS
+            );
+        }
+        // Unit weights give the equal row counts of `assemble`.
+        let even = balanced_bounds(n, BLOCKS, |_| 1);
+        assert!(even
+            .iter()
+            .enumerate()
+            .all(|(k, &(lo, hi))| lo == n * k / BLOCKS && hi == n * (k + 1) / BLOCKS));
+        // A weight all on the last row still leaves each block a row.
+        let last = balanced_bounds(n, BLOCKS, |i| usize::from(i == n - 1));
+        assert!(last.iter().all(|&(lo, hi)| hi > lo));
+
+        // A matrix assembled in such blocks is the same matrix, its product the same as by row counts
+        // to rounding (the blocks set the order of the transposed sums).
+        let a = random_symmetric(n, 40);
+        let heavy = |i: usize| a.end[i] - a.start[i] + usize::from(i < n / 3) * 100;
+        let mut u = UpperTriangle::default();
+        let mut none = vec![(); n];
+        u.assemble_weighted(n, heavy, &mut none, |i, e, _| {
+            for (&j, &v) in a.col[a.start[i]..a.end[i]]
+                .iter()
+                .zip(&a.val[a.start[i]..a.end[i]])
+            {
+                if j as usize > i {
+                    e.push(j, v);
+                }
+            }
+            a.diag[i]
+        });
+        let even = UpperTriangle::new(&a);
+        assert_ne!(
+            u.blocks[0].hi, even.blocks[0].hi,
+            "the weights moved the bounds"
+        );
+        let x: Vec<f64> = (0..n).map(|i| ((i * 31) % 101) as f64 / 101.0).collect();
+        let (mut y, mut want) = (vec![0.0; n], vec![0.0; n]);
+        u.mul(&x, &mut y);
+        even.mul(&x, &mut want);
+        let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let err = (0..n).map(|i| (y[i] - want[i]).abs()).fold(0.0, f64::max);
+        assert!(err <= 1e-13 * scale, "error {err}, scale {scale}");
     }
 }
