@@ -248,11 +248,30 @@ pub(crate) fn for_chunks_sum<T: Send>(
     }
 }
 
+/// sum_k a[k] b[k] with four partial sums, as in [`sparse_dot`]: with one running sum each multiply-add
+/// waits for the one before, and a CG iteration has three dot products over all unknowns.
+#[inline]
+pub(crate) fn dense_dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let mut a4 = a.chunks_exact(4);
+    let mut b4 = b.chunks_exact(4);
+    for (x, y) in (&mut a4).zip(&mut b4) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in a4.remainder().iter().zip(b4.remainder()) {
+        tail += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
 /// Deterministic dot product (fixed chunking, the chunk sums added in order).
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     let chunk = |c: usize| -> f64 {
         let r = c * CHUNK..((c + 1) * CHUNK).min(a.len());
-        a[r.clone()].iter().zip(&b[r]).map(|(p, q)| p * q).sum()
+        dense_dot(&a[r.clone()], &b[r])
     };
     let chunks = a.len().div_ceil(CHUNK);
     let parts: Vec<f64> = if a.len() < vector_len() {
@@ -395,12 +414,10 @@ pub fn pcg_with(
             }
         });
         let rr = for_chunks_sum(&mut r, vector_len(), |base, rs| {
-            let mut acc = 0.0;
             for (k, rk) in rs.iter_mut().enumerate() {
                 *rk -= alpha * q[base + k];
-                acc += *rk * *rk;
             }
-            acc
+            dense_dot(rs, rs)
         });
         rnorm = rr.sqrt();
         it += 1;
