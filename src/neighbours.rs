@@ -170,10 +170,15 @@ impl NeighbourSearch {
         let ncell = self.dims[0] * self.dims[1] * self.dims[2];
         let mut cell_start = vec![u32::MAX; ncell];
         let mut cell_end = vec![0u32; ncell];
+        // The occupied cells, in particle order, and each one's place among them.
+        let mut occupied = Vec::new();
+        let mut slot_of = vec![u32::MAX; ncell];
         for (i, x) in p.pos.iter().enumerate() {
             let c = self.linear(self.cell_of(x));
             if cell_start[c] == u32::MAX {
                 cell_start[c] = i as u32;
+                slot_of[c] = occupied.len() as u32;
+                occupied.push(c);
             }
             cell_end[c] = i as u32 + 1;
         }
@@ -182,28 +187,44 @@ impl NeighbourSearch {
         // The neighbour cells are visited in the order of their Morton keys, which is the order of their
         // particles in memory: each list comes out in ascending particle order. The pairs of a row then
         // read the positions and velocities forwards, and its upper-triangle entries (j > i) are the tail
-        // of the list, so the assembly's test j > i changes once per list, not at random.
-        let visit = |i: usize, f: &mut dyn FnMut(usize)| {
-            let x = &p.pos[i];
-            let c = self.cell_of(x);
-            let lo = c.map(|v| v.saturating_sub(1));
-            let hi = [0, 1, 2].map(|k| (c[k] + 1).min(self.dims[k] - 1));
-            let mut cells = [(0u64, 0usize); 27];
-            let mut nc = 0;
-            for cz in lo[2]..=hi[2] {
-                for cy in lo[1]..=hi[1] {
-                    for cx in lo[0]..=hi[0] {
-                        let l = self.linear([cx, cy, cz]);
-                        if cell_start[l] != u32::MAX {
-                            cells[nc] = (morton([cx, cy, cz]), l);
-                            nc += 1;
+        // of the list, so the assembly's test j > i changes once per list, not at random. The order is
+        // found once per occupied cell (all its particles share it), not once per particle.
+        let mut around: Vec<([u32; 27], u8)> = vec![([0; 27], 0); occupied.len()];
+        around
+            .par_iter_mut()
+            .zip(&occupied)
+            .for_each(|((cells, nc), &l)| {
+                let c = [
+                    l % self.dims[0],
+                    (l / self.dims[0]) % self.dims[1],
+                    l / (self.dims[0] * self.dims[1]),
+                ];
+                let lo = c.map(|v| v.saturating_sub(1));
+                let hi = [0, 1, 2].map(|k| (c[k] + 1).min(self.dims[k] - 1));
+                let mut keyed = [(0u64, 0u32); 27];
+                let mut n = 0;
+                for cz in lo[2]..=hi[2] {
+                    for cy in lo[1]..=hi[1] {
+                        for cx in lo[0]..=hi[0] {
+                            let m = self.linear([cx, cy, cz]);
+                            if cell_start[m] != u32::MAX {
+                                keyed[n] = (morton([cx, cy, cz]), m as u32);
+                                n += 1;
+                            }
                         }
                     }
                 }
-            }
-            let cells = &mut cells[..nc];
-            cells.sort_unstable_by_key(|&(key, _)| key);
-            for &(_, l) in cells.iter() {
+                keyed[..n].sort_unstable_by_key(|&(key, _)| key);
+                for (slot, &(_, m)) in cells.iter_mut().zip(&keyed[..n]) {
+                    *slot = m;
+                }
+                *nc = n as u8;
+            });
+        let visit = |i: usize, f: &mut dyn FnMut(usize)| {
+            let x = &p.pos[i];
+            let (cells, nc) = &around[slot_of[self.linear(self.cell_of(x))] as usize];
+            for &l in &cells[..*nc as usize] {
+                let l = l as usize;
                 for j in cell_start[l] as usize..cell_end[l] as usize {
                     if j == i {
                         continue;
