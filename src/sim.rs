@@ -184,6 +184,9 @@ pub struct Simulation {
     upper_pairs: Vec<[u32; 2]>,
     /// Per list row, the explicit viscous sum of a fluid row, taken with its pairs (compute_pairs).
     viscous_sums: Vec<[f64; 3]>,
+    /// Per particle, its velocity as the viscous term sees it (`wall_velocity`), for the pair loop: one
+    /// gather per pair instead of a look at the neighbour's kind and a branch on it.
+    viscous_velocity: Vec<[f64; 3]>,
     /// Particle index -> list row (u32::MAX if none).
     row_of: Vec<u32>,
     /// Particle index -> pressure unknown (u32::MAX if none).
@@ -293,6 +296,7 @@ impl Simulation {
             fixed_pairs: Vec::new(),
             upper_pairs: Vec::new(),
             viscous_sums: Vec::new(),
+            viscous_velocity: Vec::new(),
             row_of: Vec::new(),
             unknown_of: Vec::new(),
             gate_velocity: [0.0; 3],
@@ -368,6 +372,12 @@ impl Simulation {
         self.fixed_pairs.resize(lists.rows.len(), 0);
         self.upper_pairs.resize(lists.rows.len(), [0; 2]);
         self.viscous_sums.resize(lists.rows.len(), [0.0; 3]);
+        self.viscous_velocity.clear();
+        if viscous {
+            self.viscous_velocity
+                .extend((0..p.len()).map(|j| wall_velocity(kind, vel, gate, j)));
+        }
+        let seen = &self.viscous_velocity;
         split_rows(&mut self.pairs, &lists.start)
             .into_par_iter()
             .zip(
@@ -393,7 +403,7 @@ impl Simulation {
                     let mut s = [0.0; 3];
                     let k = method::append_pairs(&g, xi, pos, cands, out, 0);
                     for q in &out[..k] {
-                        let vj = wall_velocity(kind, vel, gate, q.j as usize);
+                        let vj = &seen[q.j as usize];
                         let w = q.ds() * q.inv_r();
                         for c in 0..3 {
                             s[c] += w * (vj[c] - vi[c]);
