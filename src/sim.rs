@@ -10,7 +10,7 @@ use crate::case::{
 use crate::method::{self, Geometry, Pair};
 use crate::neighbours::{split_rows, NeighbourSearch};
 use crate::scene::{Kind, Scene};
-use crate::solver::multigrid::{Hierarchy, Multigrid, MultigridOptions};
+use crate::solver::multigrid::{Hierarchy, MultigridOptions};
 use crate::solver::upper::UpperTriangle;
 use crate::solver::{self, Jacobi, SolveStats, SymMatrix};
 use rayon::prelude::*;
@@ -682,14 +682,16 @@ impl Simulation {
                     });
                 }
                 let h = &self.hierarchy.as_ref().expect("built above").h;
-                let opts = self.params.multigrid;
-                let mg = if opts.smoother_drop > 0.0 {
-                    up.without_small_into(opts.smoother_drop, &mut self.smoother);
-                    Multigrid::with_smoother(&self.smoother, h, opts)
-                } else {
-                    Multigrid::with_upper(&up, h, opts)
-                };
-                solver::pcg_with(&up, &mg, &rhs, &mut x, tol, max_iter)
+                solver::pcg_multigrid(
+                    &up,
+                    h,
+                    self.params.multigrid,
+                    &mut self.smoother,
+                    &rhs,
+                    &mut x,
+                    tol,
+                    max_iter,
+                )
             } else {
                 solver::pcg_with(&up, &Jacobi::new(&up.diag), &rhs, &mut x, tol, max_iter)
             }
@@ -1066,6 +1068,7 @@ impl Simulation {
 mod tests {
     use super::*;
     use crate::case::Case;
+    use crate::solver::multigrid::Multigrid;
 
     fn small_case(gate: bool) -> Case {
         let mut text = String::from(

@@ -378,6 +378,58 @@ pub fn pcg_with(
 ) -> SolveStats {
     let n = a.n();
     let _grain = GrainScope::for_system(n);
+    if n == 0 || b.iter().all(|&v| v == 0.0) {
+        return pcg_from_residual(a, m, b, x, Vec::new(), tol, max_iter);
+    }
+    let mut r = vec![0.0; n];
+    a.mul(x, &mut r);
+    r.par_iter_mut()
+        .zip(b.par_iter())
+        .for_each(|(ri, bi)| *ri = bi - *ri);
+    pcg_from_residual(a, m, b, x, r, tol, max_iter)
+}
+
+/// The time loop's solve: CG preconditioned by the multigrid with coarse levels `h`, whose smoother is
+/// `a` without its small entries ([`MultigridOptions::smoother_drop`]; written into `smoother`, whose
+/// storage the caller keeps from step to step). The drop is done in the same pass over the matrix as
+/// CG's initial residual ([`upper::UpperTriangle::residual_dropping`]); the iterations are those of
+/// [`pcg_with`] with [`Multigrid::with_smoother`], to the bit.
+#[allow(clippy::too_many_arguments)]
+pub fn pcg_multigrid(
+    a: &upper::UpperTriangle,
+    h: &multigrid::Hierarchy,
+    opts: multigrid::MultigridOptions,
+    smoother: &mut upper::UpperTriangle,
+    b: &[f64],
+    x: &mut [f64],
+    tol: f64,
+    max_iter: usize,
+) -> SolveStats {
+    let n = a.n();
+    let _grain = GrainScope::for_system(n);
+    let mut r = vec![0.0; n];
+    if opts.smoother_drop > 0.0 {
+        a.residual_dropping(b, x, &mut r, opts.smoother_drop, smoother);
+        let mg = multigrid::Multigrid::with_smoother(smoother, h, opts);
+        pcg_from_residual(a, &mg, b, x, r, tol, max_iter)
+    } else {
+        a.residual(b, x, &mut r);
+        let mg = multigrid::Multigrid::with_upper(a, h, opts);
+        pcg_from_residual(a, &mg, b, x, r, tol, max_iter)
+    }
+}
+
+/// [`pcg_with`] from the initial residual r = b - A x, already computed.
+fn pcg_from_residual(
+    a: &dyn SymOperator,
+    m: &dyn Preconditioner,
+    b: &[f64],
+    x: &mut [f64],
+    mut r: Vec<f64>,
+    tol: f64,
+    max_iter: usize,
+) -> SolveStats {
+    let n = a.n();
     let bnorm = dot(b, b).sqrt();
     if n == 0 || bnorm == 0.0 {
         x.iter_mut().for_each(|v| *v = 0.0);
@@ -387,11 +439,6 @@ pub fn pcg_with(
             converged: true,
         };
     }
-    let mut r = vec![0.0; n];
-    a.mul(x, &mut r);
-    r.par_iter_mut()
-        .zip(b.par_iter())
-        .for_each(|(ri, bi)| *ri = bi - *ri);
     let mut z = vec![0.0; n];
     m.apply(&r, &mut z);
     let mut p = z.clone();

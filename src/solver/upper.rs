@@ -71,6 +71,63 @@ impl RowEntries<'_> {
     }
 }
 
+/// What a product shows of each block's stored entries, in stored order (`UpperTriangle::mul_visiting`).
+trait EntryVisitor: Send {
+    fn start(&mut self, _blk: &Block) {}
+    fn row(&mut self, _i: usize) {}
+    fn entry(&mut self, _j: u32, _v: f64) {}
+    fn end_row(&mut self) {}
+    fn finish(&mut self) {}
+}
+
+/// The plain product sees nothing.
+impl EntryVisitor for () {}
+
+/// Copies a block's entries |A_ij| >= theta sqrt(A_ii A_jj) into `out`.
+struct Dropper<'a> {
+    d: &'a [f64],
+    theta2: f64,
+    /// theta^2 A_ii of the current row.
+    keep: f64,
+    /// Entries kept so far.
+    k: usize,
+    out: &'a mut Block,
+}
+
+impl EntryVisitor for Dropper<'_> {
+    fn start(&mut self, b: &Block) {
+        let o = &mut *self.out;
+        o.lo = b.lo;
+        o.hi = b.hi;
+        o.col.resize(b.col.len(), 0);
+        o.val.resize(b.col.len(), 0.0);
+        o.offsets.clear();
+        o.offsets.push(0);
+        self.k = 0;
+    }
+    #[inline]
+    fn row(&mut self, i: usize) {
+        self.keep = self.theta2 * self.d[i];
+    }
+    /// Each entry is written to the next free slot and kept by advancing the count, without a branch:
+    /// which entries are kept follows no pattern a branch predictor can learn.
+    #[inline]
+    fn entry(&mut self, j: u32, v: f64) {
+        self.out.col[self.k] = j;
+        self.out.val[self.k] = v;
+        self.k += usize::from(v * v >= self.keep * self.d[j as usize]);
+    }
+    #[inline]
+    fn end_row(&mut self) {
+        self.out.offsets.push(self.k);
+    }
+    fn finish(&mut self) {
+        self.out.col.truncate(self.k);
+        self.out.val.truncate(self.k);
+        self.out.set_reach();
+    }
+}
+
 /// `nb` consecutive ranges of 0..n with about equal sums of `weight` (each range at least one row when
 /// n >= nb): range b ends at the first row whose running sum reaches b + 1 nb-ths of the total.
 fn balanced_bounds(n: usize, nb: usize, weight: impl Fn(usize) -> usize) -> Vec<(usize, usize)> {
@@ -184,37 +241,61 @@ impl UpperTriangle {
     /// [`UpperTriangle::without_small`] into `out`, whose storage is reused (the time loop drops the
     /// small entries of every step's matrix: fresh storage would be fresh pages to fault in each time).
     pub fn without_small_into(&self, theta: f64, out: &mut UpperTriangle) {
-        let d = &self.diag;
-        out.diag.clear();
-        out.diag.extend_from_slice(d);
-        out.blocks.resize_with(self.blocks.len(), Block::default);
-        out.blocks
+        let mut droppers = self.droppers(theta, out);
+        droppers
             .par_iter_mut()
-            .zip(self.blocks.par_iter())
+            .zip(&self.blocks)
             .for_each(|(o, b)| {
-                o.lo = b.lo;
-                o.hi = b.hi;
-                // Each entry is written to the next free slot and kept by advancing the count, without
-                // a branch: which entries are kept follows no pattern a branch predictor can learn.
-                o.col.resize(b.col.len(), 0);
-                o.val.resize(b.col.len(), 0.0);
-                o.offsets.clear();
-                o.offsets.push(0);
-                let mut k = 0;
+                o.start(b);
                 for i in b.lo..b.hi {
                     let (s, e) = (b.offsets[i - b.lo], b.offsets[i - b.lo + 1]);
-                    let keep = theta * theta * d[i];
+                    o.row(i);
                     for (&j, &v) in b.col[s..e].iter().zip(&b.val[s..e]) {
-                        o.col[k] = j;
-                        o.val[k] = v;
-                        k += usize::from(v * v >= keep * d[j as usize]);
+                        o.entry(j, v);
                     }
-                    o.offsets.push(k);
+                    o.end_row();
                 }
-                o.col.truncate(k);
-                o.val.truncate(k);
-                o.set_reach();
+                o.finish();
             });
+    }
+
+    /// r = b - A x, and `out` = this matrix without its small entries ([`UpperTriangle::without_small_into`]),
+    /// in one pass over the matrix: the drop reads every entry, as the product does, and on its own it was
+    /// a pass of 1.4-1.9 ms per step over the 9.5 MB of the X4 dam break's matrix. The same residual and
+    /// the same dropped matrix, to the bit, as the two apart.
+    pub fn residual_dropping(
+        &self,
+        b: &[f64],
+        x: &[f64],
+        r: &mut [f64],
+        theta: f64,
+        out: &mut UpperTriangle,
+    ) {
+        let mut droppers = self.droppers(theta, out);
+        self.mul_visiting(x, r, &mut droppers);
+        for_chunks(r, super::vector_len(), |base, rs| {
+            for (k, rk) in rs.iter_mut().enumerate() {
+                *rk = b[base + k] - *rk;
+            }
+        });
+    }
+
+    /// One [`Dropper`] per block, writing into `out`'s blocks.
+    fn droppers<'a>(&'a self, theta: f64, out: &'a mut UpperTriangle) -> Vec<Dropper<'a>> {
+        out.diag.clear();
+        out.diag.extend_from_slice(&self.diag);
+        out.blocks.resize_with(self.blocks.len(), Block::default);
+        out.blocks.truncate(self.blocks.len());
+        out.blocks
+            .iter_mut()
+            .map(|o| Dropper {
+                d: &self.diag,
+                theta2: theta * theta,
+                keep: 0.0,
+                k: 0,
+                out: o,
+            })
+            .collect()
     }
 
     /// Stored entries (the strict upper triangle).
@@ -272,22 +353,32 @@ impl UpperTriangle {
 
     /// y = A x.
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
+        let mut none = vec![(); self.blocks.len()];
+        self.mul_visiting(x, y, &mut none);
+    }
+
+    /// y = A x, showing each block's stored entries, in stored order, to that block's visitor as the
+    /// product reads them.
+    fn mul_visiting<V: EntryVisitor>(&self, x: &[f64], y: &mut [f64], visitors: &mut [V]) {
+        assert_eq!(visitors.len(), self.blocks.len(), "one visitor per block");
         let diag = &self.diag;
         let mut bufs = std::mem::take(&mut *self.scratch.lock().unwrap_or_else(|e| e.into_inner()));
         bufs.resize_with(self.blocks.len(), Vec::new);
         // 1. Each block: its rows' products into its slice of y, the transposed products that land on its
         //    own rows there too, those below it into its buffer (rows hi..reach). Two partial sums per row,
         //    as in `sparse_dot`.
-        let run = |(ys, buf, blk): (&mut [f64], &mut Vec<f64>, &Block)| {
+        let run = |(ys, buf, blk, vis): (&mut [f64], &mut Vec<f64>, &Block, &mut V)| {
             let (lo, hi) = (blk.lo, blk.hi);
             buf.clear();
             buf.resize(blk.reach - hi, 0.0);
             ys.iter_mut().for_each(|v| *v = 0.0);
+            vis.start(blk);
             for i in lo..hi {
                 let (s, e) = (blk.offsets[i - lo], blk.offsets[i - lo + 1]);
                 let xi = x[i];
                 let mut own = [0.0f64; 2];
                 let (cs, vs) = (&blk.col[s..e], &blk.val[s..e]);
+                vis.row(i);
                 let mut add = |j: usize, v: f64| {
                     if j < hi {
                         ys[j - lo] += v * xi;
@@ -303,14 +394,19 @@ impl UpperTriangle {
                     own[1] += v[1] * x[j1];
                     add(j0, v[0]);
                     add(j1, v[1]);
+                    vis.entry(c[0], v[0]);
+                    vis.entry(c[1], v[1]);
                 }
                 let mut tail = 0.0;
                 for (&j, &v) in c2.remainder().iter().zip(v2.remainder()) {
                     tail += v * x[j as usize];
                     add(j as usize, v);
+                    vis.entry(j, v);
                 }
                 ys[i - lo] += diag[i] * xi + (own[0] + own[1] + tail);
+                vis.end_row();
             }
+            vis.finish();
         };
         let slices = split_ranges(y, self.blocks.iter().map(|b| (b.lo, b.hi)));
         if self.blocks.len() == 1 {
@@ -318,13 +414,15 @@ impl UpperTriangle {
                 .into_iter()
                 .zip(bufs.iter_mut())
                 .zip(&self.blocks)
-                .for_each(|((ys, buf), blk)| run((ys, buf, blk)));
+                .zip(visitors.iter_mut())
+                .for_each(|(((ys, buf), blk), vis)| run((ys, buf, blk, vis)));
         } else {
             slices
                 .into_par_iter()
                 .zip(bufs.par_iter_mut())
                 .zip(self.blocks.par_iter())
-                .for_each(|((ys, buf), blk)| run((ys, buf, blk)));
+                .zip(visitors.par_iter_mut())
+                .for_each(|(((ys, buf), blk), vis)| run((ys, buf, blk, vis)));
         }
         // 2. y_i += the buffers of the blocks above row i that reach it, in block order: one pass over the
         //    rows the buffers cover (one wait for the pool at most, not one per block), on the calling
@@ -538,5 +636,37 @@ mod tests {
         let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let err = (0..n).map(|i| (y[i] - want[i]).abs()).fold(0.0, f64::max);
         assert!(err <= 1e-13 * scale, "error {err}, scale {scale}");
+    }
+
+    #[test]
+    fn residual_with_the_drop_equals_the_two_apart() {
+        for n in [300, 20_000] {
+            let a = random_symmetric(n, 40);
+            let u = UpperTriangle::new(&a);
+            let b: Vec<f64> = (0..n).map(|i| ((i * 13) % 17) as f64 - 8.0).collect();
+            let x: Vec<f64> = (0..n)
+                .map(|i| ((i * 7919) % 1009) as f64 / 1009.0)
+                .collect();
+            let theta = 0.02;
+            let (mut r, mut want) = (vec![0.0; n], vec![0.0; n]);
+            // A reused output, first filled with another matrix, as the time loop reuses it.
+            let mut fused = UpperTriangle::new(&random_symmetric(n / 2, 10));
+            u.residual_dropping(&b, &x, &mut r, theta, &mut fused);
+            u.residual(&b, &x, &mut want);
+            let apart = u.without_small(theta);
+            assert!(
+                apart.nnz() < u.nnz() && apart.nnz() > 0,
+                "some dropped, some kept"
+            );
+            assert_eq!(r, want, "n = {n}: the residual");
+            assert_eq!(fused.diag, apart.diag);
+            assert_eq!(fused.blocks.len(), apart.blocks.len());
+            for (f, w) in fused.blocks.iter().zip(&apart.blocks) {
+                assert_eq!((f.lo, f.hi, f.reach), (w.lo, w.hi, w.reach));
+                assert_eq!(f.offsets, w.offsets);
+                assert_eq!(f.col, w.col);
+                assert_eq!(f.val, w.val);
+            }
+        }
     }
 }
