@@ -11,7 +11,7 @@ use crate::method::{self, Geometry, Pair};
 use crate::neighbours::{split_rows, NeighbourSearch};
 use crate::scene::{Kind, Scene};
 use crate::solver::multigrid::{Hierarchy, MultigridOptions};
-use crate::solver::upper::UpperTriangle;
+use crate::solver::upper::{self, UpperTriangle};
 use crate::solver::{self, Jacobi, SolveStats, SymMatrix};
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
@@ -445,7 +445,7 @@ impl Simulation {
         for q in pairs {
             let ju = self.unknown_of[q.j as usize];
             if ju != NONE {
-                let w = g.kappa(form, q.inv_r()) * q.ds();
+                let w = upper::stored(g.kappa(form, q.inv_r()) * q.ds());
                 entry(ju, -w);
                 diag += w;
             }
@@ -575,7 +575,7 @@ impl Simulation {
                     let j = q.j as usize;
                     let ju = self.unknown_of[j];
                     if ju != NONE {
-                        let w = g.kappa(form, q.inv_r()) * q.ds();
+                        let w = upper::stored(g.kappa(form, q.inv_r()) * q.ds());
                         if ju > me {
                             entries.push(ju, -w);
                         }

@@ -168,7 +168,7 @@ impl Transfer {
         let c = self.coarse_rows(2.0, &a.diag, |i, f| {
             let (cs, vs) = a.row(i);
             for (&j, &v) in cs.iter().zip(vs) {
-                f(j, v);
+                f(j, f64::from(v));
             }
         });
         // C + C^T in full rows: row I holds C_IJ and C_JI, summed per column.
@@ -728,12 +728,13 @@ mod tests {
     #[test]
     fn hierarchy_from_the_upper_triangle_equals_the_one_from_full_rows() {
         let (mut a, pos) = poisson(8);
-        // Unequal symmetric weights, so that a transposed or doubled entry would show.
+        // Unequal symmetric weights, so that a transposed or doubled entry would show; exact in single
+        // precision, as the upper triangle stores its values.
         for i in 0..a.n() {
             for e in a.start[i]..a.end[i] {
                 let j = a.col[e] as usize;
                 let (lo, hi) = (i.min(j) as u64, i.max(j) as u64);
-                a.val[e] *= 1.0 + ((lo * 7919 + hi * 104729) % 97) as f64 / 97.0;
+                a.val[e] *= 1.0 + ((lo * 7919 + hi * 104729) % 97) as f64 / 128.0;
             }
         }
         assert_eq!(a.asymmetry(), 0.0);

@@ -29,7 +29,7 @@ struct Block {
     /// Row lo + k is `offsets[k]..offsets[k + 1]` of `col` and `val`.
     offsets: Vec<usize>,
     col: Vec<u32>,
-    val: Vec<f64>,
+    val: Vec<f32>,
     /// 1 + the largest column of the block (at least hi): its products reach rows hi..reach below it.
     reach: usize,
 }
@@ -47,7 +47,22 @@ impl Block {
     }
 }
 
+/// An off-diagonal value as [`UpperTriangle`] stores it, in single precision. A caller whose diagonal is
+/// the sum of its off-diagonal entries (the pressure matrix's rows, plus the free-surface term) rounds
+/// each with this before summing, so that the stored rows sum as the diagonal says.
+#[inline]
+pub fn stored(v: f64) -> f64 {
+    f64::from(v as f32)
+}
+
 /// The strict upper triangle (j > i) of a symmetric matrix with its diagonal, in row blocks.
+///
+/// The off-diagonal values are stored in single precision ([`stored`]) and every product is summed in
+/// double. CG reads the matrix once per iteration, and with 12 bytes an entry instead of 8 the two threads'
+/// products slowed each other: the X4 solve took 9.5 % less time with single-precision values, side by side
+/// on one thread each (reports/performance/README.md, seventh round). The pressure matrix's weights
+/// kappa_ij dS_ij come from the pairs' single-precision geometry (`method::Pair`) already; their products
+/// rounded once more change the operator by 6e-8 of each weight. The diagonal stays in double precision.
 #[derive(Debug, Default)]
 pub struct UpperTriangle {
     pub diag: Vec<f64>,
@@ -59,15 +74,15 @@ pub struct UpperTriangle {
 /// Where [`UpperTriangle::assemble`]'s row function writes a row's upper entries.
 pub struct RowEntries<'a> {
     col: &'a mut Vec<u32>,
-    val: &'a mut Vec<f64>,
+    val: &'a mut Vec<f32>,
 }
 
 impl RowEntries<'_> {
-    /// Appends A_ij for some j > i (each j once).
+    /// Appends A_ij for some j > i (each j once), stored in single precision ([`stored`]).
     #[inline]
     pub fn push(&mut self, j: u32, v: f64) {
         self.col.push(j);
-        self.val.push(v);
+        self.val.push(v as f32);
     }
 }
 
@@ -114,7 +129,7 @@ impl EntryVisitor for Dropper<'_> {
     #[inline]
     fn entry(&mut self, j: u32, v: f64) {
         self.out.col[self.k] = j;
-        self.out.val[self.k] = v;
+        self.out.val[self.k] = v as f32;
         self.k += usize::from(v * v >= self.keep * self.d[j as usize]);
     }
     #[inline]
@@ -208,7 +223,8 @@ impl UpperTriangle {
             });
     }
 
-    /// The upper triangle of `a` (whose rows hold both triangles).
+    /// The upper triangle of `a` (whose rows hold both triangles), its off-diagonal values rounded to
+    /// single precision ([`stored`]) and its diagonal as it is.
     pub fn new(a: &SymMatrix) -> UpperTriangle {
         let mut u = UpperTriangle::default();
         let mut none = vec![(); a.n()];
@@ -251,7 +267,7 @@ impl UpperTriangle {
                     let (s, e) = (b.offsets[i - b.lo], b.offsets[i - b.lo + 1]);
                     o.row(i);
                     for (&j, &v) in b.col[s..e].iter().zip(&b.val[s..e]) {
-                        o.entry(j, v);
+                        o.entry(j, f64::from(v));
                     }
                     o.end_row();
                 }
@@ -304,7 +320,7 @@ impl UpperTriangle {
     }
 
     /// Row i's upper entries (columns, values).
-    pub(crate) fn row(&self, i: usize) -> (&[u32], &[f64]) {
+    pub(crate) fn row(&self, i: usize) -> (&[u32], &[f32]) {
         let b = self
             .blocks
             .iter()
@@ -332,21 +348,23 @@ impl UpperTriangle {
             offsets.push(offsets[i] + len);
         }
         let nnz = offsets[n];
-        let (mut col, mut val) = (vec![0u32; nnz], vec![0.0; nnz]);
+        let (mut col, mut val) = (vec![0u32; nnz], vec![0.0f64; nnz]);
         let mut cursor: Vec<usize> = offsets[..n].to_vec();
         for i in 0..n {
             let (cs, vs) = self.row(i);
             for (&j, &v) in cs.iter().zip(vs) {
                 let j = j as usize;
                 col[cursor[j]] = i as u32;
-                val[cursor[j]] = v;
+                val[cursor[j]] = f64::from(v);
                 cursor[j] += 1;
             }
         }
         for (i, &at) in cursor.iter().enumerate() {
             let (cs, vs) = self.row(i);
             col[at..at + cs.len()].copy_from_slice(cs);
-            val[at..at + vs.len()].copy_from_slice(vs);
+            for (o, &v) in val[at..at + vs.len()].iter_mut().zip(vs) {
+                *o = f64::from(v);
+            }
         }
         SymMatrix::from_csr(self.diag.clone(), offsets, col, val)
     }
@@ -390,6 +408,7 @@ impl UpperTriangle {
                 let mut v2 = vs.chunks_exact(2);
                 for (c, v) in (&mut c2).zip(&mut v2) {
                     let (j0, j1) = (c[0] as usize, c[1] as usize);
+                    let v = [f64::from(v[0]), f64::from(v[1])];
                     own[0] += v[0] * x[j0];
                     own[1] += v[1] * x[j1];
                     add(j0, v[0]);
@@ -399,6 +418,7 @@ impl UpperTriangle {
                 }
                 let mut tail = 0.0;
                 for (&j, &v) in c2.remainder().iter().zip(v2.remainder()) {
+                    let v = f64::from(v);
                     tail += v * x[j as usize];
                     add(j as usize, v);
                     vis.entry(j, v);
@@ -496,7 +516,8 @@ mod tests {
                 if j == i || rows[i].iter().any(|&(c, _)| c as usize == j) {
                     continue;
                 }
-                let v = -((next() % 1000) as f64 + 1.0) / 1000.0;
+                // Exact in single precision, as the upper triangle stores its values.
+                let v = -((next() % 1000) as f64 + 1.0) / 1024.0;
                 rows[i].push((j as u32, v));
                 rows[j].push((i as u32, v));
             }
