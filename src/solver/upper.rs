@@ -226,9 +226,14 @@ impl UpperTriangle {
     /// The upper triangle of `a` (whose rows hold both triangles), its off-diagonal values rounded to
     /// single precision ([`stored`]) and its diagonal as it is.
     pub fn new(a: &SymMatrix) -> UpperTriangle {
+        Self::from_full_weighted(a, |_| 1)
+    }
+
+    /// [`UpperTriangle::new`] in blocks of equal `weight` ([`UpperTriangle::assemble_weighted`]).
+    fn from_full_weighted(a: &SymMatrix, weight: impl Fn(usize) -> usize) -> UpperTriangle {
         let mut u = UpperTriangle::default();
         let mut none = vec![(); a.n()];
-        u.assemble(a.n(), &mut none, |i, e, _| {
+        u.assemble_weighted(a.n(), weight, &mut none, |i, e, _| {
             for (&j, &v) in a.col[a.start[i]..a.end[i]]
                 .iter()
                 .zip(&a.val[a.start[i]..a.end[i]])
@@ -632,19 +637,7 @@ mod tests {
         // to rounding (the blocks set the order of the transposed sums).
         let a = random_symmetric(n, 40);
         let heavy = |i: usize| a.end[i] - a.start[i] + usize::from(i < n / 3) * 100;
-        let mut u = UpperTriangle::default();
-        let mut none = vec![(); n];
-        u.assemble_weighted(n, heavy, &mut none, |i, e, _| {
-            for (&j, &v) in a.col[a.start[i]..a.end[i]]
-                .iter()
-                .zip(&a.val[a.start[i]..a.end[i]])
-            {
-                if j as usize > i {
-                    e.push(j, v);
-                }
-            }
-            a.diag[i]
-        });
+        let u = UpperTriangle::from_full_weighted(&a, heavy);
         let even = UpperTriangle::new(&a);
         assert_ne!(
             u.blocks[0].hi, even.blocks[0].hi,
