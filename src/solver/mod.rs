@@ -267,6 +267,15 @@ pub(crate) fn dense_dot(a: &[f64], b: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+/// r = b - r, element-wise (what a residual does after its product A x has been written into r).
+pub(crate) fn subtract_from(b: &[f64], r: &mut [f64]) {
+    for_chunks(r, vector_len(), |base, rs| {
+        for (k, rk) in rs.iter_mut().enumerate() {
+            *rk = b[base + k] - *rk;
+        }
+    });
+}
+
 /// Deterministic dot product (fixed chunking, the chunk sums added in order).
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     let chunk = |c: usize| -> f64 {
@@ -383,9 +392,7 @@ pub fn pcg_with(
     }
     let mut r = vec![0.0; n];
     a.mul(x, &mut r);
-    r.par_iter_mut()
-        .zip(b.par_iter())
-        .for_each(|(ri, bi)| *ri = bi - *ri);
+    subtract_from(b, &mut r);
     pcg_from_residual(a, m, b, x, r, tol, max_iter)
 }
 
@@ -408,15 +415,14 @@ pub fn pcg_multigrid(
     let n = a.n();
     let _grain = GrainScope::for_system(n);
     let mut r = vec![0.0; n];
-    if opts.smoother_drop > 0.0 {
+    let mg = if opts.smoother_drop > 0.0 {
         a.residual_dropping(b, x, &mut r, opts.smoother_drop, smoother);
-        let mg = multigrid::Multigrid::with_smoother(smoother, h, opts);
-        pcg_from_residual(a, &mg, b, x, r, tol, max_iter)
+        multigrid::Multigrid::with_smoother(smoother, h, opts)
     } else {
         a.residual(b, x, &mut r);
-        let mg = multigrid::Multigrid::with_upper(a, h, opts);
-        pcg_from_residual(a, &mg, b, x, r, tol, max_iter)
-    }
+        multigrid::Multigrid::with_upper(a, h, opts)
+    };
+    pcg_from_residual(a, &mg, b, x, r, tol, max_iter)
 }
 
 /// [`pcg_with`] from the initial residual r = b - A x, already computed.

@@ -294,11 +294,7 @@ impl UpperTriangle {
     ) {
         let mut droppers = self.droppers(theta, out);
         self.mul_visiting(x, r, &mut droppers);
-        for_chunks(r, super::vector_len(), |base, rs| {
-            for (k, rk) in rs.iter_mut().enumerate() {
-                *rk = b[base + k] - *rk;
-            }
-        });
+        super::subtract_from(b, r);
     }
 
     /// One [`Dropper`] per block, writing into `out`'s blocks.
@@ -486,11 +482,7 @@ impl UpperTriangle {
     /// r = b - A x.
     pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
         self.mul(x, r);
-        for_chunks(r, super::vector_len(), |base, rs| {
-            for (k, rk) in rs.iter_mut().enumerate() {
-                *rk = b[base + k] - *rk;
-            }
-        });
+        super::subtract_from(b, r);
     }
 }
 
