@@ -264,6 +264,14 @@ fn wall_velocity(kind: &[Kind], vel: &[[f64; 3]], gate: [f64; 3], j: usize) -> [
     }
 }
 
+/// kappa_ij dS_ij of pair q, the weight of the Laplacian's pair term (eq. 6), -A_ij of the pressure matrix,
+/// rounded as the upper triangle stores it ([`upper::stored`]): a row's diagonal sums these same values, so
+/// the stored rows sum as the diagonal says.
+#[inline]
+fn matrix_weight(g: &Geometry, form: LaplacianForm, q: &Pair) -> f64 {
+    upper::stored(g.kappa(form, q.inv_r()) * q.ds())
+}
+
 impl Simulation {
     pub fn new(params: Params, scene: Scene) -> Simulation {
         let (lo, hi) = scene.domain(params.geometry.re);
@@ -445,7 +453,7 @@ impl Simulation {
         for q in pairs {
             let ju = self.unknown_of[q.j as usize];
             if ju != NONE {
-                let w = upper::stored(g.kappa(form, q.inv_r()) * q.ds());
+                let w = matrix_weight(g, form, q);
                 entry(ju, -w);
                 diag += w;
             }
@@ -575,7 +583,7 @@ impl Simulation {
                     let j = q.j as usize;
                     let ju = self.unknown_of[j];
                     if ju != NONE {
-                        let w = upper::stored(g.kappa(form, q.inv_r()) * q.ds());
+                        let w = matrix_weight(&g, form, q);
                         if ju > me {
                             entries.push(ju, -w);
                         }
