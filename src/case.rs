@@ -529,6 +529,10 @@ pub struct RelaxSpec {
     /// Speeds the settling; the settled state (v = 0, hydrostatic p) is the same. 0 = off.
     #[serde(default)]
     pub damping_per_s: f64,
+    /// The relaxation's own time policy (`[relax.time]`, the keys of `[time]`); default: the case's
+    /// `[time]`. Still water under a Courant step runs at its largest dt and settles less.
+    #[serde(default)]
+    pub time: Option<TimeSpec>,
 }
 fn default_relax_min() -> f64 {
     0.2
@@ -545,6 +549,25 @@ fn default_relax_ke() -> f64 {
 fn default_relax_dp() -> f64 {
     2.0e-3
 }
+/// A time policy's ranges; `table` names it in the message (`time` or `relax.time`).
+fn check_time<F: Fn(&str, Violation) -> CaseError>(
+    c: &Checker<F>,
+    table: &str,
+    t: &TimeSpec,
+) -> Result<(), CaseError> {
+    c.positive(&format!("{table}.dt_s"), t.dt_s)?;
+    c.in_range(&format!("{table}.courant"), t.courant, 1e-3, 2.0)?;
+    c.positive(&format!("{table}.dt_min_s"), t.dt_min_s)?;
+    c.positive(&format!("{table}.dt_max_s"), t.dt_max_s)?;
+    c.ensure(
+        t.dt_min_s <= t.dt_max_s,
+        &format!("{table}.dt_min_s"),
+        crate::format::number(t.dt_min_s),
+        &format!("must not exceed {table}.dt_max_s"),
+    )?;
+    Ok(())
+}
+
 impl Default for RelaxSpec {
     fn default() -> Self {
         RelaxSpec {
@@ -554,6 +577,7 @@ impl Default for RelaxSpec {
             kinetic_energy_jpkg: default_relax_ke(),
             pressure_change_rel: default_relax_dp(),
             damping_per_s: 0.0,
+            time: None,
         }
     }
 }
@@ -642,7 +666,21 @@ impl Case {
 
     /// The parameters of the time loop: the fluid, the method, the solver and the time step.
     pub fn params(&self) -> Params {
-        let (m, s, t) = (&self.method, &self.solver, &self.time);
+        self.params_with(&self.time)
+    }
+
+    /// The relaxation's time step: `[relax.time]` when given, else the case's `[time]`.
+    pub fn relax_time(&self) -> &TimeSpec {
+        self.relax.time.as_ref().unwrap_or(&self.time)
+    }
+
+    /// The time loop's parameters for the relaxation (its own time policy).
+    pub fn relax_params(&self) -> Params {
+        self.params_with(self.relax_time())
+    }
+
+    fn params_with(&self, t: &TimeSpec) -> Params {
+        let (m, s) = (&self.method, &self.solver);
         Params::new(
             self.particles.effective_radius_over_spacing,
             Fluid {
@@ -1006,16 +1044,10 @@ impl Case {
         &self,
         c: &Checker<F>,
     ) -> Result<(), CaseError> {
-        c.positive("time.dt_s", self.time.dt_s)?;
-        c.in_range("time.courant", self.time.courant, 1e-3, 2.0)?;
-        c.positive("time.dt_min_s", self.time.dt_min_s)?;
-        c.positive("time.dt_max_s", self.time.dt_max_s)?;
-        c.ensure(
-            self.time.dt_min_s <= self.time.dt_max_s,
-            "time.dt_min_s",
-            crate::format::number(self.time.dt_min_s),
-            "must not exceed time.dt_max_s",
-        )?;
+        check_time(c, "time", &self.time)?;
+        if let Some(t) = &self.relax.time {
+            check_time(c, "relax.time", t)?;
+        }
         let m = &self.method;
         c.in_range("method.density_correction", m.density_correction, 0.0, 10.0)?;
         c.in_range(
@@ -1172,6 +1204,27 @@ z_m = [0.0, 0.2]
 
     fn with_gate(gate: &str) -> Result<Case, CaseError> {
         Case::parse(&format!("{BASE}[gate]\nx_m = 0.4\n{gate}\n"), "test")
+    }
+
+    #[test]
+    fn the_relaxation_has_its_own_time_step_when_given_and_the_case_s_otherwise() {
+        use crate::engine::model::TimeStep;
+        let courant = format!("{BASE}[time]\npolicy = \"courant\"\ncourant = 0.05\n");
+        let c = Case::parse(&courant, "test").unwrap();
+        let adaptive = TimeStep::Courant {
+            number: 0.05,
+            dt_min: 1e-6,
+            dt_max: 1e-3,
+        };
+        assert_eq!(c.params().time, adaptive);
+        assert_eq!(c.relax_params().time, adaptive);
+        let own = format!("{courant}[relax.time]\npolicy = \"fixed\"\ndt_s = 2.0e-4\n");
+        let c = Case::parse(&own, "test").unwrap();
+        assert_eq!(c.params().time, adaptive);
+        assert_eq!(c.relax_params().time, TimeStep::Fixed { dt: 2e-4 });
+        let bad = own.replace("dt_s = 2.0e-4", "dt_s = -1.0");
+        let e = Case::parse(&bad, "test").unwrap_err().to_string();
+        assert!(e.contains("`relax.time.dt_s`"), "{e}");
     }
 
     #[test]

@@ -6,7 +6,7 @@ use super::inputs::Inputs;
 use super::markdown::{figures, pct, sci, sig, table};
 use crate::analysis::compare::Analysis;
 use crate::analysis::gum::BudgetResult;
-use crate::case::{Metric, TimePolicy};
+use crate::case::{Metric, TimePolicy, TimeSpec};
 use crate::format::sig as format_sig;
 use crate::plot::PlotFile;
 use crate::stages::relax::RelaxSummary;
@@ -106,16 +106,7 @@ pub(super) fn case(inp: &Inputs) -> String {
         ),
         ("water blocks", format!("{}", case.water.len())),
         ("gate", gate),
-        (
-            "time step",
-            match t.policy {
-                TimePolicy::Fixed => format!("fixed, dt = {} s", t.dt_s),
-                TimePolicy::Courant => format!(
-                    "Courant number {}, dt in [{}, {}] s",
-                    t.courant, t.dt_min_s, t.dt_max_s
-                ),
-            },
-        ),
+        ("time step", step_in_words(t)),
         (
             "end time (relax, dam break)",
             format!(
@@ -128,6 +119,9 @@ pub(super) fn case(inp: &Inputs) -> String {
             case.method.in_words(|k, v| format!("`{k} = {v}`")),
         ),
     ];
+    if let Some(r) = &case.relax.time {
+        rows.insert(5, ("time step of the relaxation", step_in_words(r)));
+    }
     if let Some(e) = inp.analysis.as_ref().and_then(|a| a.experiment.as_ref()) {
         rows.push(("experiment", e.clone()));
     }
@@ -140,6 +134,17 @@ pub(super) fn case(inp: &Inputs) -> String {
         c.case_text.trim_end()
     );
     md
+}
+
+/// A time policy as the report's case table gives it.
+fn step_in_words(t: &TimeSpec) -> String {
+    match t.policy {
+        TimePolicy::Fixed => format!("fixed, dt = {} s", t.dt_s),
+        TimePolicy::Courant => format!(
+            "Courant number {}, dt in [{}, {}] s",
+            t.courant, t.dt_min_s, t.dt_max_s
+        ),
+    }
 }
 
 /// `/provenance` attributes of an archive, in file order of interest.

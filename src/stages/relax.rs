@@ -140,7 +140,7 @@ pub fn relax(case: &Case, mut on_step: impl FnMut(&StepReport, &Simulation)) -> 
             },
         ]
     };
-    let mut sim = Simulation::new(case.params(), scene);
+    let mut sim = Simulation::new(case.relax_params(), scene);
     let spec = &case.relax;
     sim.set_damping(spec.damping_per_s);
     let mut history: Vec<RelaxSample> = Vec::new();
@@ -358,9 +358,14 @@ impl RelaxOutcome {
             settled: self.settled,
             stop_reason: self.stop_reason.clone(),
             measures: format!(
-                "the case's own time step ({:?} policy, dt = {} s); {}; method: {}",
-                case.time.policy,
-                case.time.dt_s,
+                "{} ({:?} policy, dt = {} s); {}; method: {}",
+                if case.relax.time.is_some() {
+                    "the relaxation's own time step, [relax.time]"
+                } else {
+                    "the case's own time step"
+                },
+                case.relax_time().policy,
+                case.relax_time().dt_s,
                 if case.relax.damping_per_s > 0.0 {
                     format!("velocity damping {} 1/s", case.relax.damping_per_s)
                 } else {
@@ -454,7 +459,7 @@ pub fn relax_to_dir(
         w.write_step(
             outcome.sim.time,
             outcome.sim.steps,
-            case.time.dt_s,
+            case.relax_time().dt_s,
             p,
             |k| k == Kind::Fluid || k == Kind::Gate,
         )?;
