@@ -8,8 +8,9 @@ without the OPTIONS of its [method] table, from a copy in its run folder), PySPH
 is read before and after every run. Every run folder's probes.csv (fvp's own, and the ones
 peers/pysph_case.py writes in fvp's columns) goes through `fvp analyze DIR --case CASE` against the
 case's experiment manifest, so every code meets the same metric code. The tables between the markers
-of reports/peers/README.md are then rewritten from the run folders (--table-only rewrites them from
-the folders as they are, without running anything).
+of reports/peers/README.md are then rewritten from the run folders, and peers.json beside it gets the same
+figures, one record per run, for `fvp bench` (--table-only rewrites both from the folders as they are,
+without running anything).
 """
 
 import argparse
@@ -153,7 +154,8 @@ def fmt(v, scale=1.0, digits=1, signed=False):
 def summary(folder):
     """One run's row: what ran, how long, how it ended, and the analysis's figures."""
     run = json.loads((folder / "peers_run.json").read_text())
-    row = {"folder": folder, "code": run["code"], "load": f"{run['load_before']} -> {run['load_after']}"}
+    row = {"folder": folder, "code": run["code"], "load": f"{run['load_before']} -> {run['load_after']}",
+           "threads": run.get("threads")}
     if run["code"].startswith("fvp"):
         sim = json.loads((folder / "simulate.json").read_text()) if (folder / "simulate.json").exists() else {}
         relax = json.loads((folder / "relax.json").read_text()) if (folder / "relax.json").exists() else {}
@@ -188,6 +190,11 @@ def comparison(row, probe):
 
 def impulse_error(row, probe):
     return (comparison(row, probe).get("impulse") or {}).get("error_rel")
+
+
+def mean_of(values):
+    """The mean of values, None unless every one is there."""
+    return sum(values) / len(values) if values and all(v is not None for v in values) else None
 
 
 def estimator_rows(row):
@@ -230,7 +237,7 @@ def tables(rows):
     for r in rows:
         for label, names in estimator_rows(r):
             rms = [comparison(r, s).get("rms_error_pa") for s in names]
-            mean = sum(rms) / len(rms) if all(v is not None for v in rms) else None
+            mean = mean_of(rms)
             cells = ([r["name"], fmt(r["spacing"], 1e3, 0), r["folder"].name, label,
                       fmt(comparison(r, names[0]).get("arrival_error_s"), 1e3, 1, True)]
                      + [fmt(comparison(r, s).get("peak_error_rel"), 100, 0, True) for s in names]
@@ -240,25 +247,93 @@ def tables(rows):
     return "\n".join(out)
 
 
-def write_tables(a):
+def collect_rows(a):
+    """(case, row) of every run folder of the plan that holds a peers_run.json."""
     rows = []
     for case in a.cases:
         base = a.runs / Path(case).stem
         for code, k in plan(a.order):
             folder = base / f"{code}-{k}"
             if (folder / "peers_run.json").exists():
-                rows.append(summary(folder))
+                rows.append((case, summary(folder)))
+    return rows
+
+
+def write_tables(a, rows, stamp):
     readme = a.out / "README.md"
     text = readme.read_text() if readme.exists() else f"# fvp and PySPH side by side\n\n{BEGIN}\n{END}\n"
     if BEGIN not in text or END not in text:
         sys.exit(f"{readme}: the markers {BEGIN!r} and {END!r} are missing; put them back around the table")
-    stamp = (f"Written by `make peers` (`python3 peers/run.py`), {time.strftime('%Y-%m-%d %H:%M')}, "
-             f"{a.threads} thread(s) per run, order {a.order} then fvp-paper, WCSPH and IISPH; "
-             f"host {os.uname().nodename}, {os.cpu_count()} cores.")
     head, rest = text.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
-    readme.write_text(f"{head}{BEGIN}\n{stamp}\n\n{tables(rows)}\n{END}{tail}")
+    readme.write_text(f"{head}{BEGIN}\n{stamp}\n\n{tables([r for _, r in rows])}\n{END}{tail}")
     print(f"wrote {readme}")
+
+
+# peers.json: the tables' figures in SI units, for `fvp bench` (its peers panels and table).
+def water_units(case):
+    """(H, rho g H) of a case file as fvp's bench takes them: the first water block's height, the fluid's
+    density and gravity (fvp's defaults 1000 kg/m3 and 9.81 m/s2)."""
+    with open(case, "rb") as f:
+        c = tomllib.load(f)
+    z = c["water"][0]["z_m"]
+    fluid = c.get("fluid", {})
+    h = z[1] - z[0]
+    return h, fluid.get("density_kgpm3", 1000.0) * fluid.get("gravity_mps2", 9.81) * h
+
+
+def sensor_record(r, label, names):
+    """One sensor estimator's figures: errors as fractions, RMS in Pa, arrival in s."""
+    rms = [comparison(r, s).get("rms_error_pa") for s in names]
+    return {
+        "read_as": label.split(": ", 1)[1],
+        "probes": names,
+        "arrival_error_s": comparison(r, names[0]).get("arrival_error_s"),
+        "filtered_peak_error_rel": [comparison(r, s).get("peak_error_rel") for s in names],
+        "impulse_error_rel": [impulse_error(r, s) for s in names],
+        "filtered_rms_pa": rms,
+        "filtered_rms_mean_pa": mean_of(rms),
+    }
+
+
+def record(case, r):
+    """One run's record of peers.json: what the three tables show of it."""
+    h, rho_g_h = water_units(case)
+    return {
+        "code": r["name"], "case": Path(case).stem, "spacing_m": r["spacing"], "run": r["folder"].name,
+        "wall_time_s": r["wall"], "relax_s": r["relax"], "steps": r["steps"],
+        "particles": r["particles"], "simulated_to_s": r["end"], "ended": r["ended"],
+        "completed": r["ended"].startswith("completed"), "load": r["load"], "threads": r["threads"],
+        "h_m": h, "rho_g_h_pa": rho_g_h,
+        "front_rms_m": comparison(r, "front").get("rms_error_pa"),
+        "gauge_rms_m": {g: comparison(r, g).get("rms_error_pa") for g in GAUGES},
+        "sensors": {label.split(":")[0]: sensor_record(r, label, names)
+                    for label, names in estimator_rows(r)},
+    }
+
+
+def finite(v):
+    """v with every non-finite float as None (JSON has no NaN)."""
+    if isinstance(v, float):
+        return v if v == v and abs(v) != float("inf") else None
+    if isinstance(v, dict):
+        return {k: finite(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [finite(x) for x in v]
+    return v
+
+
+def write_json(a, rows, stamp):
+    out = a.out / "peers.json"
+    doc = {
+        "written_by": "peers/run.py", "stamp": stamp, "date": time.strftime("%Y-%m-%d %H:%M"),
+        "host": os.uname().nodename, "cores": os.cpu_count(), "order": a.order,
+        "units": "SI: s, m, Pa; *_rel are fractions of the measured value; h_m and rho_g_h_pa are the "
+                 "water column's H and rho g H of the case",
+        "runs": [record(case, r) for case, r in rows],
+    }
+    out.write_text(json.dumps(finite(doc), indent=2, allow_nan=False) + "\n")
+    print(f"wrote {out}")
 
 
 def main():
@@ -286,7 +361,12 @@ def main():
             for code, k in plan(a.order):
                 if a.only is None or code in a.only:
                     one_run(a, case, code, k)
-    write_tables(a)
+    rows = collect_rows(a)
+    stamp = (f"Written by `make peers` (`python3 peers/run.py`), {time.strftime('%Y-%m-%d %H:%M')}, "
+             f"{a.threads} thread(s) per run, order {a.order} then fvp-paper, WCSPH and IISPH; "
+             f"host {os.uname().nodename}, {os.cpu_count()} cores.")
+    write_tables(a, rows, stamp)
+    write_json(a, rows, stamp)
 
 
 if __name__ == "__main__":
