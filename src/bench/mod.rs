@@ -10,15 +10,20 @@
 //! unstable is a result: it is recorded with its time and reason and plotted apart.
 //!
 //! [`write_outputs`] writes `bench.csv`, `bench.md`, `pareto.png` (error against wall time, the Pareto
-//! fronts joined) and `bench.json` (the rows, from which `fvp bench --replot` redraws the rest).
+//! fronts joined) and `bench.json` (the rows, from which `fvp bench --replot` redraws the rest). A sweep
+//! that names a peers file (`peers = "..."`, [`peers`]) gets fvp against PySPH in panels and a table of
+//! their own: those runs are not like the sweep's.
 
 pub mod pareto;
+pub mod peers;
+mod peers_plot;
 pub mod plot;
 pub mod run;
 pub mod sweep;
 pub mod table;
 
 pub use pareto::{pareto_front, ErrorMeasure, MEASURES};
+pub use peers::Peers;
 pub use run::{run_point, Row, Status};
 pub use sweep::{Benchmark, PlannedPoint, Point, Sweep, TimeChoice};
 
@@ -37,6 +42,8 @@ pub enum BenchError {
     Io { path: String, cause: std::io::Error },
     #[error("{path} is not a bench.json of fvp bench: {message}")]
     Results { path: String, message: String },
+    #[error("{path} is not a peers.json of peers/run.py: {message}")]
+    Peers { path: String, message: String },
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
 }
@@ -138,20 +145,29 @@ pub struct Outputs {
     pub json: PathBuf,
 }
 
-/// Writes bench.json, bench.csv, bench.md and pareto.png into `dir` (a README.md there is left alone).
-pub fn write_outputs(dir: &Path, res: &Results) -> Result<Outputs, BenchError> {
-    let out = write_tables(dir, res)?;
+/// Writes bench.json, bench.csv, bench.md and pareto.png into `dir` (a README.md there is left alone);
+/// with `peers`, their panels and table too.
+pub fn write_outputs(
+    dir: &Path,
+    res: &Results,
+    peers: Option<&Peers>,
+) -> Result<Outputs, BenchError> {
+    let out = write_tables(dir, res, peers)?;
     let title = format!(
         "Error against wall time, sweep {} ({} threads)",
         res.sweep, res.threads
     );
-    plot::draw_pareto(&out.png, &title, &res.rows)?;
+    plot::draw_pareto(&out.png, &title, &res.rows, peers)?;
     Ok(out)
 }
 
 /// Writes bench.json, bench.csv and bench.md into `dir` (what a sweep saves after every point, so that
 /// an interrupted sweep keeps what it ran).
-pub fn write_tables(dir: &Path, res: &Results) -> Result<Outputs, BenchError> {
+pub fn write_tables(
+    dir: &Path,
+    res: &Results,
+    peers: Option<&Peers>,
+) -> Result<Outputs, BenchError> {
     let io = |p: &Path| {
         let path = p.display().to_string();
         move |cause| BenchError::Io { path, cause }
@@ -174,7 +190,7 @@ pub fn write_tables(dir: &Path, res: &Results) -> Result<Outputs, BenchError> {
             res.planned
         ));
     }
-    md.push_str(&table::markdown(res));
+    md.push_str(&table::markdown(res, peers));
     std::fs::write(&out.markdown, md).map_err(io(&out.markdown))?;
     Ok(out)
 }

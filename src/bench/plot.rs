@@ -1,9 +1,11 @@
 //! pareto.png: error against wall time (both logarithmic), one panel per error measure, every point
 //! marked by its time policy (colour), its dimension (disc 3D, square 2D) and labelled with D in mm;
 //! the Pareto front of each dimension joined by a line; points stopped early drawn as crosses in a
-//! band above the data at the wall time they ran.
+//! band above the data at the wall time they ran. A sweep with peers gets their strip below
+//! (`peers_plot`).
 
 use super::pareto::{fronts, ErrorMeasure, MEASURES};
+use super::peers::Peers;
 use super::run::Row;
 use crate::plot::style::{
     draw_legend, init_fonts, legend_corner, tick_text, titled, with_png, Area, DrawResult,
@@ -15,7 +17,7 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use std::path::Path;
 
-const LABEL_SIZE: f64 = 14.0;
+pub(super) const LABEL_SIZE: f64 = 14.0;
 const FRONT: RGBColor = RGBColor(70, 70, 70);
 const FAILED_BAND: RGBColor = RGBColor(246, 238, 238);
 
@@ -69,7 +71,7 @@ fn colour_of(colours: &[(String, RGBColor)], r: &Row) -> RGBColor {
 
 /// The whole decades around `lo..hi` (both > 0), widened by a hair so that the axis keeps its end
 /// ticks under rounding.
-fn decades(lo: f64, hi: f64) -> (f64, f64) {
+pub(super) fn decades(lo: f64, hi: f64) -> (f64, f64) {
     let a = 10f64.powi(lo.log10().floor() as i32);
     let mut b = 10f64.powi(hi.log10().ceil() as i32);
     if b <= a * 1.000001 {
@@ -142,37 +144,69 @@ pub(crate) fn place_labels(markers: &[(i32, i32)], texts: &[String]) -> Vec<Opti
     out
 }
 
-/// Draws pareto.png of `rows` at `path`.
-pub fn draw_pareto(path: &Path, title: &str, rows: &[Row]) -> Result<(), PlotError> {
+/// Height of the strip of the peers panels below the sweep's, pixels.
+const PEERS_HEIGHT: u32 = 820;
+
+/// Draws pareto.png of `rows` at `path`; with `peers`, their panels in a strip below the sweep's.
+pub fn draw_pareto(
+    path: &Path,
+    title: &str,
+    rows: &[Row],
+    peers: Option<&Peers>,
+) -> Result<(), PlotError> {
     init_fonts();
     let measures: Vec<(usize, &ErrorMeasure)> = MEASURES
         .iter()
         .enumerate()
         .filter(|(_, m)| rows.iter().any(|r| r.benchmark == m.benchmark))
         .collect();
-    let (layout, size) = match measures.len() {
+    let (layout, mut size) = match measures.len() {
         0 | 1 => ((1, 1), (1200, 850)),
         2 => ((1, 2), (1800, 850)),
         _ => ((2, 2), (1800, 1400)),
     };
+    let sweep_height = size.1;
+    if peers.is_some() {
+        // Two panels side by side need the width of two.
+        size = (size.0.max(1800), size.1 + PEERS_HEIGHT);
+    }
+    with_png(path, size, |root| {
+        let sweep_area = match peers {
+            Some(p) => {
+                let (upper, lower) = root.split_vertically(sweep_height);
+                super::peers_plot::draw_peers(&lower, p)?;
+                upper
+            }
+            None => root.clone(),
+        };
+        draw_sweep(&sweep_area, title, rows, &measures, layout)
+    })
+}
+
+/// The sweep's panels: one per error measure of its benchmarks.
+fn draw_sweep(
+    root: &Area,
+    title: &str,
+    rows: &[Row],
+    measures: &[(usize, &ErrorMeasure)],
+    layout: (usize, usize),
+) -> DrawResult {
     let colours = policy_colours(rows);
     let all_fronts = fronts(rows);
-    with_png(path, size, |root| {
-        let body = titled(root, title, TITLE_SIZE)?;
-        if measures.is_empty() {
-            let style = (FONT, AXIS_LABEL_SIZE).into_text_style(&body);
-            body.draw_text("no points to draw", &style, (40, 40))?;
-        }
-        for (area, (m, measure)) in body.split_evenly(layout).iter().zip(&measures) {
-            let fr: Vec<(u8, &Vec<usize>)> = all_fronts
-                .iter()
-                .filter(|f| f.0 == *m)
-                .map(|f| (f.1, &f.2))
-                .collect();
-            draw_measure(area, measure, rows, &fr, &colours)?;
-        }
-        Ok(())
-    })
+    let body = titled(root, title, TITLE_SIZE)?;
+    if measures.is_empty() {
+        let style = (FONT, AXIS_LABEL_SIZE).into_text_style(&body);
+        body.draw_text("no points to draw", &style, (40, 40))?;
+    }
+    for (area, (m, measure)) in body.split_evenly(layout).iter().zip(measures) {
+        let fr: Vec<(u8, &Vec<usize>)> = all_fronts
+            .iter()
+            .filter(|f| f.0 == *m)
+            .map(|f| (f.1, &f.2))
+            .collect();
+        draw_measure(area, measure, rows, &fr, &colours)?;
+    }
+    Ok(())
 }
 
 /// A marker of a point: a disc (3D) or a square (2D) in pixel offsets around its position.
@@ -185,7 +219,8 @@ fn marker<DB: DrawingBackend>(dim: u8, style: ShapeStyle) -> DynElement<'static,
 }
 
 /// A chart on logarithmic axes, wall time against error.
-type LogChart<'a> = ChartContext<'a, BitMapBackend<'a>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
+pub(super) type LogChart<'a> =
+    ChartContext<'a, BitMapBackend<'a>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
 
 /// The runs of one error measure: those that gave a value, and those stopped early (no value).
 struct MeasurePoints {
@@ -216,14 +251,14 @@ impl MeasurePoints {
 }
 
 /// The panel's axes: whole decades around the data, and above them the band of the runs stopped early.
-struct LogAxes {
-    x: (f64, f64),
+pub(super) struct LogAxes {
+    pub x: (f64, f64),
     /// The lowest decade, the top of the data's decades, the top of the axis.
-    y0: f64,
-    y_data: f64,
-    y1: f64,
+    pub y0: f64,
+    pub y_data: f64,
+    pub y1: f64,
     /// Where the runs stopped early are drawn (NaN when there are none).
-    y_failed: f64,
+    pub y_failed: f64,
 }
 
 impl LogAxes {
@@ -261,7 +296,7 @@ impl LogAxes {
 }
 
 /// Log axes: the legend placement counts points in the axes' own (logarithmic) units.
-fn lg((x, y): (f64, f64)) -> (f64, f64) {
+pub(super) fn lg((x, y): (f64, f64)) -> (f64, f64) {
     (x.log10(), y.log10())
 }
 
@@ -288,7 +323,7 @@ fn draw_measure(
         .x_label_area_size(X_LABEL_AREA)
         .y_label_area_size(Y_LABEL_AREA)
         .build_cartesian_2d((x0..x1).log_scale(), (axes.y0..axes.y1).log_scale())?;
-    draw_log_mesh(&mut chart, m, &axes)?;
+    draw_log_mesh(&mut chart, "wall time of the run (s)", m.axis, &axes)?;
     // What was drawn where, for the legend's placement.
     let mut drawn: Vec<Vec<(f64, f64)>> = Vec::new();
     if !points.failed.is_empty() {
@@ -303,7 +338,12 @@ fn draw_measure(
 }
 
 /// The log axes' grid and ticks, with no tick labels in the band above the data.
-fn draw_log_mesh(chart: &mut LogChart, m: &ErrorMeasure, axes: &LogAxes) -> DrawResult {
+pub(super) fn draw_log_mesh(
+    chart: &mut LogChart,
+    x_desc: &str,
+    y_desc: &str,
+    axes: &LogAxes,
+) -> DrawResult {
     let (x0, x1) = axes.x;
     let y_span = (axes.y_data / axes.y0).log10();
     let x_span = (x1 / x0).log10();
@@ -320,8 +360,8 @@ fn draw_log_mesh(chart: &mut LogChart, m: &ErrorMeasure, axes: &LogAxes) -> Draw
         // Many key points: a grid line at every multiple of a decade, labelled by `log_tick`.
         .x_labels(60)
         .y_labels(60)
-        .x_desc("wall time of the run (s)")
-        .y_desc(m.axis)
+        .x_desc(x_desc)
+        .y_desc(y_desc)
         .axis_desc_style((FONT, AXIS_LABEL_SIZE))
         .label_style((FONT, TICK_SIZE))
         .max_light_lines(0)

@@ -17,6 +17,10 @@ pub struct Sweep {
     /// What the sweep is for, in words (shown at the head of bench.md).
     #[serde(default)]
     pub description: String,
+    /// The peers' results (`peers.json` of `peers/run.py`), relative to the sweep file's folder: drawn in
+    /// panels and a table of their own when the file is there (optional; see `bench::peers`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peers: Option<String>,
     /// The groups, run in order (`[[group]]`).
     #[serde(rename = "group")]
     pub groups: Vec<Group>,
@@ -288,6 +292,13 @@ impl Sweep {
         Ok(s)
     }
 
+    /// The peers file the sweep names, resolved against the sweep file's folder.
+    pub fn peers_file(&self, sweep_file: &Path) -> Option<PathBuf> {
+        self.peers
+            .as_ref()
+            .map(|rel| Case::resolve(sweep_file, rel))
+    }
+
     /// Every point in run order: group by group, coarse to fine, fixed steps before Courant numbers.
     pub fn points(&self, sweep_file: &Path) -> Vec<Point> {
         let mut out = Vec::new();
@@ -448,6 +459,18 @@ end_time_s = 0.1
         assert!(
             e.contains("time.courant") && e.contains("sw_D38.1mm_C0.1"),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn the_peers_file_is_optional_and_relative_to_the_sweep() {
+        let s = Sweep::parse(SWEEP, "test").unwrap();
+        assert_eq!(s.peers_file(Path::new("cases/bench/sweep.toml")), None);
+        let with = format!("peers = \"../../reports/peers/peers.json\"\n{SWEEP}");
+        let s = Sweep::parse(&with, "test").unwrap();
+        assert_eq!(
+            s.peers_file(Path::new("cases/bench/sweep.toml")),
+            Some(PathBuf::from("reports/peers/peers.json"))
         );
     }
 

@@ -1,6 +1,7 @@
 //! bench.csv (every figure of every point) and bench.md (the same as Markdown tables, by benchmark).
 
 use super::pareto::{fronts, MEASURES};
+use super::peers::{Peers, PEERS_TITLE};
 use super::run::{Row, Status};
 use super::sweep::Benchmark;
 use super::Results;
@@ -199,8 +200,9 @@ fn table(out: &mut String, head: &[&str], body: &[Vec<String>]) {
     out.push_str(&crate::format::markdown_table(head, body));
 }
 
-/// bench.md: the tables, by benchmark, and the time split, with where the numbers come from.
-pub fn markdown(res: &Results) -> String {
+/// bench.md: the tables, by benchmark, and the time split, with where the numbers come from; the peers'
+/// table last, when there are peers.
+pub fn markdown(res: &Results, peers: Option<&Peers>) -> String {
     let rows = &res.rows[..];
     let pareto = on_fronts(rows);
     let mut out = String::new();
@@ -220,6 +222,9 @@ pub fn markdown(res: &Results) -> String {
     }
     time_split_table(&mut out, rows);
     pareto_fronts(&mut out, rows);
+    if let Some(p) = peers {
+        peers_table(&mut out, p);
+    }
     out
 }
 
@@ -388,4 +393,69 @@ fn pareto_fronts(out: &mut String, rows: &[Row]) {
             names.join(", ")
         );
     }
+}
+
+/// The peers' runs (reports/peers): what the peers panels of pareto.png draw, and how each run ended.
+fn peers_table(out: &mut String, peers: &Peers) {
+    let _ = writeln!(
+        out,
+        "\n## {PEERS_TITLE}\n\nFrom `{}` ({}). Not the sweep's runs: to 1.25 s, fvp from its relaxed \
+         layout (`fvp relax`, its time in its own column), PySPH from the lattice, one thread each, run \
+         alternately (A B B A); so they have panels of their own in pareto.png and take no part in the \
+         Pareto fronts above. The wall time is the time loop's; the pressure error is the RMS error of the \
+         filtered pressure of the wall sensors (sensorN) averaged over sensors 1-4, in ρgH, and the front \
+         error the RMS error of the front over the measured front's window (t <= 0.42 s), in H: figures of \
+         reports/peers/README.md, which has the others.\n",
+        peers.path,
+        peers.stamp.trim().trim_end_matches('.')
+    );
+    let head = [
+        "code",
+        "case",
+        "D (mm)",
+        "run",
+        "threads",
+        "wall time, time loop (s)",
+        "fvp relax (s)",
+        "steps",
+        "simulated to (s)",
+        "how it ended",
+        "front RMS error (H)",
+        "pressure RMS error (ρgH)",
+        "sensors read as",
+        "sensor-1 arrival error (s)",
+        "load before -> after",
+    ];
+    let body: Vec<Vec<String>> = peers
+        .points
+        .iter()
+        .map(|p| {
+            vec![
+                p.code.clone(),
+                p.case.clone(),
+                p.spacing_m
+                    .map(super::sweep::spacing_mm)
+                    .unwrap_or_else(|| "-".into()),
+                p.run.clone(),
+                p.threads
+                    .map(|t| t.to_string())
+                    .unwrap_or_else(|| "-".into()),
+                sig_opt(p.wall_time_s, 3),
+                sig_opt(p.relax_s, 3),
+                p.steps.map(|s| s.to_string()).unwrap_or_else(|| "-".into()),
+                sig_opt(p.simulated_to_s, 3),
+                p.ended.replace('|', "/"),
+                sig_opt(p.front_rms_h, 3),
+                sig_opt(p.pressure_rms_rho_g_h, 3),
+                Some(p.sensors_read_as.clone())
+                    .filter(|s| !s.is_empty())
+                    .unwrap_or_else(|| "-".into()),
+                p.arrival_error_s
+                    .map(|v| format!("{v:+.4}"))
+                    .unwrap_or_else(|| "-".into()),
+                p.load.clone(),
+            ]
+        })
+        .collect();
+    table(out, &head, &body);
 }

@@ -4,7 +4,7 @@ use super::progress::StageBar;
 use anyhow::Context;
 use clap::Args;
 use fvp::bench::{
-    run_sweep, write_outputs, write_tables, Benchmark, PlannedPoint, Progress, Results, Row,
+    run_sweep, write_outputs, write_tables, Benchmark, Peers, PlannedPoint, Progress, Results, Row,
     Status, Sweep,
 };
 use fvp::engine::time_step::StepReport;
@@ -42,6 +42,7 @@ struct Lines<'a> {
     sweep: &'a Sweep,
     sweep_file: &'a Path,
     out: &'a Path,
+    peers: Option<&'a Peers>,
 }
 
 fn what(p: &PlannedPoint) -> String {
@@ -108,7 +109,7 @@ impl Progress for Lines<'_> {
             rows.to_vec(),
             self.sweep_start.elapsed().as_secs_f64(),
         );
-        if let Err(e) = write_tables(self.out, &so_far) {
+        if let Err(e) = write_tables(self.out, &so_far, self.peers) {
             eprintln!("warning: cannot save the tables so far: {e}");
         }
     }
@@ -144,15 +145,33 @@ fn dry_run(points: &[PlannedPoint]) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The peers file the sweep names, read before anything runs (a bad one fails at once); none when the
+/// sweep names none or the file is not there (peers are optional: one line says so).
+fn peers_of(sweep: &Sweep, sweep_file: &Path) -> anyhow::Result<Option<Peers>> {
+    let Some(path) = sweep.peers_file(sweep_file) else {
+        return Ok(None);
+    };
+    if !path.exists() {
+        eprintln!(
+            "peers file {} not found (`peers` of {}): no peers panels",
+            path.display(),
+            sweep_file.display()
+        );
+        return Ok(None);
+    }
+    Ok(Some(Peers::read(&path)?))
+}
+
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     let sweep = Sweep::load(&a.sweep)?;
+    let peers = peers_of(&sweep, &a.sweep)?;
     let out = a
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs/bench").join(&sweep.name));
     if a.replot {
         let res = Results::read(&out)?;
-        let files = write_outputs(&out, &res)?;
+        let files = write_outputs(&out, &res, peers.as_ref())?;
         outln!(
             "redrew {}, {} and {} from {}",
             files.csv.display(),
@@ -185,6 +204,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         sweep: &sweep,
         sweep_file: &a.sweep,
         out: &out,
+        peers: peers.as_ref(),
     };
     let rows = run_sweep(&points, &runs, a.data_dir.as_deref(), &mut progress);
     let res = Results::here(
@@ -194,7 +214,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         rows,
         start.elapsed().as_secs_f64(),
     );
-    let files = write_outputs(&out, &res)?;
+    let files = write_outputs(&out, &res, peers.as_ref())?;
     let ok = res.rows.iter().filter(|r| r.status.is_ok()).count();
     outln!(
         "bench {}: {} points ({ok} reached their end) in {:.0} s; wrote {}, {}, {} and {}",
