@@ -104,6 +104,9 @@ pub struct PeerMeasure {
     pub title: &'static str,
     pub axis: &'static str,
     pub value: fn(&PeerPoint) -> Option<f64>,
+    /// The figure is a sensor estimator's: a run whose `sensorN` is not the wall's surface pressure says so
+    /// in its label (PySPH's IISPH has no wall pressures, and reads the fluid's).
+    pub sensors: bool,
 }
 
 /// The peers panels, in order: the sweep's pressure and front measures in the same units.
@@ -112,11 +115,13 @@ pub const PEER_MEASURES: [PeerMeasure; 2] = [
         title: "Filtered wall pressure, sensors 1-4 (sensorN)",
         axis: "mean RMS pressure error / ρgH",
         value: |p| p.pressure_rms_rho_g_h,
+        sensors: true,
     },
     PeerMeasure {
         title: "Surge front against the experiment",
         axis: "RMS front error / H",
         value: |p| p.front_rms_h,
+        sensors: false,
     },
 ];
 
@@ -127,6 +132,17 @@ impl PeerMeasure {
         let w = p.wall_time_s.filter(|&w| ok(w))?;
         let e = (self.value)(p).filter(|&e| ok(e))?;
         Some((w, e))
+    }
+
+    /// A point's label in this panel: its code and D, and how its sensors were read where that is not
+    /// the wall's surface pressure.
+    pub fn label(&self, p: &PeerPoint) -> String {
+        let read = p.sensors_read_as.as_str();
+        if self.sensors && !read.is_empty() && read != "wall_surface" {
+            format!("{} ({read})", p.label())
+        } else {
+            p.label()
+        }
     }
 }
 
@@ -268,6 +284,12 @@ mod tests {
         assert_eq!(front.of(edac), None);
         assert!(front.of(fvp).is_some());
         assert_eq!(peers.codes(), ["fvp", "PySPH EDAC"]);
+        // A code without wall pressures says how its sensors were read.
+        let mut iisph = edac.clone();
+        iisph.sensors_read_as = "fluid_kernel".into();
+        assert_eq!(pressure.label(&iisph), "PySPH EDAC 10 (fluid_kernel)");
+        assert_eq!(front.label(&iisph), "PySPH EDAC 10");
+        assert_eq!(pressure.label(edac), "PySPH EDAC 10");
     }
 
     #[test]

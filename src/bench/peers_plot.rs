@@ -113,9 +113,13 @@ fn peer_axes(at: &[(f64, f64)]) -> LogAxes {
 
 /// The label of each marker: its code and D, once for the repeats of a run that lie within a few
 /// markers' widths of each other (the ABBA repeats differ by little; "" for the others).
-fn cluster_labels(shown: &[(&PeerPoint, (f64, f64))], pixels: &[(i32, i32)]) -> Vec<String> {
+fn cluster_labels(
+    m: &PeerMeasure,
+    shown: &[(&PeerPoint, (f64, f64))],
+    pixels: &[(i32, i32)],
+) -> Vec<String> {
     const NEAR: i32 = 40;
-    let labels: Vec<String> = shown.iter().map(|s| s.0.label()).collect();
+    let labels: Vec<String> = shown.iter().map(|s| m.label(s.0)).collect();
     (0..labels.len())
         .map(|k| {
             let (x, y) = pixels[k];
@@ -167,7 +171,7 @@ fn draw_peer_measure(area: &Area, m: &PeerMeasure, peers: &Peers, codes: &[&str]
         ))?;
         pixels.push(chart.backend_coord(q));
     }
-    let texts = cluster_labels(&shown, &pixels);
+    let texts = cluster_labels(m, &shown, &pixels);
     for (k, off) in place_labels(&pixels, &texts).into_iter().enumerate() {
         let Some(off) = off.filter(|_| !texts[k].is_empty()) else {
             continue;
