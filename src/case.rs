@@ -563,7 +563,7 @@ fn check_time<F: Fn(&str, Violation) -> CaseError>(
         t.dt_min_s <= t.dt_max_s,
         &format!("{table}.dt_min_s"),
         crate::format::number(t.dt_min_s),
-        &format!("must not exceed {table}.dt_max_s"),
+        format!("must not exceed {table}.dt_max_s"),
     )?;
     Ok(())
 }
