@@ -41,12 +41,15 @@ def run_logged(cmd, log, env=None):
 
 
 # "fvp-paper": the case with the method options of the 2D cases (docs/method.md section 6) taken out of its
-# [method] table, i.e. the paper's method with the case's clipping, otherwise unchanged.
+# [method] table and its dam break's time policy out of [time], i.e. the paper's method and fixed 1e-4 s step
+# with the case's clipping, otherwise unchanged.
 OPTIONS = ("wall_pressure", "gradient", "wall_divergence")
+TIME_KEYS = ("policy", "courant", "dt_s", "dt_min_s", "dt_max_s")
 
 
 def paper_case(case, folder):
-    """The case file without OPTIONS in its [method] table, written as folder/case.toml."""
+    """The case file without OPTIONS in its [method] table and TIME_KEYS in its [time] table (the paper's
+    dt = 1e-4 s), written as folder/case.toml."""
     lines = Path(case).read_text().splitlines()
     out_lines, table = [], None
     for line in lines:
@@ -54,11 +57,13 @@ def paper_case(case, folder):
         if s.startswith("["):
             table = s
         key = s.split("=", 1)[0].strip() if "=" in s and not s.startswith("#") else None
-        if table == "[method]" and key in OPTIONS:
+        if (table == "[method]" and key in OPTIONS) or (table == "[time]" and key in TIME_KEYS):
             continue
         out_lines.append(line)
         if s == "[method]":
             out_lines.append(f"# fvp-paper (peers/run.py): {', '.join(OPTIONS)} left at the paper's, whatever the notes below say")
+        if s == "[time]":
+            out_lines.append("# fvp-paper (peers/run.py): the paper's fixed dt = 1e-4 s, whatever the notes below say")
     out = folder / "case.toml"
     out.write_text("\n".join(out_lines) + "\n")
     return str(out)
