@@ -171,6 +171,8 @@ def summary(folder):
             ended=(sim.get("error") or ("interrupted" if sim.get("interrupted") else "completed"))
             + (f"; {sim['escaped']} particles left the tank" if sim.get("escaped") else ""),
         )
+        if not sim:
+            row["ended"] = f"failed (exit {run['exit_code']}, no simulate.json; see relax.log and simulate.log)"
     else:
         peer = json.loads((folder / "peer.json").read_text()) if (folder / "peer.json").exists() else {}
         stop = peer.get("stopped")
