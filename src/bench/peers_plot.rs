@@ -3,10 +3,9 @@
 //! its own colour and marker, every run drawn (the ABBA repeats too) and labelled with its code and D.
 
 use super::peers::{PeerMeasure, PeerPoint, Peers, PEERS_TITLE, PEER_MEASURES};
-use super::plot::{decades, draw_log_mesh, lg, place_labels, LogAxes, LABEL_SIZE};
+use super::plot::{decades, lg, log_chart, note_empty, place_labels, LogAxes, LABEL_SIZE};
 use crate::plot::style::{
-    draw_legend, legend_corner, titled, Area, DrawResult, AXIS_LABEL_SIZE, FONT, GATE, MARGIN,
-    MARGIN_RIGHT, PANEL_TITLE_SIZE, X_LABEL_AREA, Y_LABEL_AREA,
+    draw_legend, legend_corner, titled, Area, DrawResult, FONT, GATE, PANEL_TITLE_SIZE,
 };
 use plotters::prelude::*;
 
@@ -146,21 +145,13 @@ fn draw_peer_measure(area: &Area, m: &PeerMeasure, peers: &Peers, codes: &[&str]
         .filter_map(|p| m.of(p).map(|at| (p, at)))
         .collect();
     if shown.is_empty() {
-        let style = (FONT, AXIS_LABEL_SIZE).into_text_style(&area);
-        area.draw_text("no run of the peers file has this figure", &style, (40, 40))?;
-        return Ok(());
+        return note_empty(&area, "no run of the peers file has this figure");
     }
     let at: Vec<(f64, f64)> = shown.iter().map(|s| s.1).collect();
     let axes = peer_axes(&at);
     let (x0, x1) = axes.x;
-    let mut chart = ChartBuilder::on(&area)
-        .margin(MARGIN)
-        .margin_right(MARGIN_RIGHT)
-        .x_label_area_size(X_LABEL_AREA)
-        .y_label_area_size(Y_LABEL_AREA)
-        .build_cartesian_2d((x0..x1).log_scale(), (axes.y0..axes.y1).log_scale())?;
     let x_desc = "wall time of the time loop (s), one thread";
-    draw_log_mesh(&mut chart, x_desc, m.axis, &axes)?;
+    let mut chart = log_chart(&area, &axes, x_desc, m.axis)?;
     let code_of = |p: &PeerPoint| style_of(&p.code, codes);
     let colour = |k: usize| CODE_COLOURS[k % CODE_COLOURS.len()];
     let mut pixels = Vec::new();

@@ -311,19 +311,11 @@ fn draw_measure(
     let area = titled(area, m.title, PANEL_TITLE_SIZE)?;
     let points = MeasurePoints::of(m, rows);
     if points.ours.is_empty() {
-        let style = (FONT, AXIS_LABEL_SIZE).into_text_style(&area);
-        area.draw_text("no point ran", &style, (40, 40))?;
-        return Ok(());
+        return note_empty(&area, "no point ran");
     }
     let axes = LogAxes::of(&points, rows);
     let (x0, x1) = axes.x;
-    let mut chart = ChartBuilder::on(&area)
-        .margin(MARGIN)
-        .margin_right(MARGIN_RIGHT)
-        .x_label_area_size(X_LABEL_AREA)
-        .y_label_area_size(Y_LABEL_AREA)
-        .build_cartesian_2d((x0..x1).log_scale(), (axes.y0..axes.y1).log_scale())?;
-    draw_log_mesh(&mut chart, "wall time of the run (s)", m.axis, &axes)?;
+    let mut chart = log_chart(&area, &axes, "wall time of the run (s)", m.axis)?;
     // What was drawn where, for the legend's placement.
     let mut drawn: Vec<Vec<(f64, f64)>> = Vec::new();
     if !points.failed.is_empty() {
@@ -337,13 +329,33 @@ fn draw_measure(
     draw_legend(&mut chart, legend_corner(&refs, lx, ly, entries))
 }
 
-/// The log axes' grid and ticks, with no tick labels in the band above the data.
-pub(super) fn draw_log_mesh(
-    chart: &mut LogChart,
+/// A panel with nothing to draw says so in one line.
+pub(super) fn note_empty(area: &Area, text: &str) -> DrawResult {
+    let style = (FONT, AXIS_LABEL_SIZE).into_text_style(area);
+    area.draw_text(text, &style, (40, 40))?;
+    Ok(())
+}
+
+/// A chart of wall time against error on `axes`, both logarithmic, with its grid and ticks.
+pub(super) fn log_chart<'a>(
+    area: &Area<'a>,
+    axes: &LogAxes,
     x_desc: &str,
     y_desc: &str,
-    axes: &LogAxes,
-) -> DrawResult {
+) -> Result<LogChart<'a>, Box<dyn std::error::Error>> {
+    let (x0, x1) = axes.x;
+    let mut chart = ChartBuilder::on(area)
+        .margin(MARGIN)
+        .margin_right(MARGIN_RIGHT)
+        .x_label_area_size(X_LABEL_AREA)
+        .y_label_area_size(Y_LABEL_AREA)
+        .build_cartesian_2d((x0..x1).log_scale(), (axes.y0..axes.y1).log_scale())?;
+    draw_log_mesh(&mut chart, x_desc, y_desc, axes)?;
+    Ok(chart)
+}
+
+/// The log axes' grid and ticks, with no tick labels in the band above the data.
+fn draw_log_mesh(chart: &mut LogChart, x_desc: &str, y_desc: &str, axes: &LogAxes) -> DrawResult {
     let (x0, x1) = axes.x;
     let y_span = (axes.y_data / axes.y0).log10();
     let x_span = (x1 / x0).log10();
