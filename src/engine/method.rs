@@ -644,26 +644,43 @@ pub fn renormalise_bounded(
     d: [f64; 3],
 ) -> [f64; 3] {
     let m = moment(g, pairs, xi, pos);
-    let v = g.volume;
     if g.is_3d() {
-        let e = nalgebra::Matrix3::from_fn(|a, b| m[a][b]).symmetric_eigen();
-        let d = nalgebra::Vector3::from(d);
-        let mut out = nalgebra::Vector3::zeros();
-        for k in 0..3 {
-            let u = e.eigenvectors.column(k);
-            out += u * (u.dot(&d) * v / e.eigenvalues[k].max(v));
-        }
+        let out = bounded_solve(
+            nalgebra::Matrix3::from_fn(|a, b| m[a][b]),
+            nalgebra::Vector3::from(d),
+            g.volume,
+        );
         [out[0], out[1], out[2]]
     } else {
-        let e = nalgebra::Matrix2::new(m[0][0], m[0][2], m[2][0], m[2][2]).symmetric_eigen();
-        let dv = nalgebra::Vector2::new(d[0], d[2]);
-        let mut out = nalgebra::Vector2::zeros();
-        for k in 0..2 {
-            let u = e.eigenvectors.column(k);
-            out += u * (u.dot(&dv) * v / e.eigenvalues[k].max(v));
-        }
+        let out = bounded_solve(
+            nalgebra::Matrix2::new(m[0][0], m[0][2], m[2][0], m[2][2]),
+            nalgebra::Vector2::new(d[0], d[2]),
+            g.volume,
+        );
         [out[0], d[1], out[1]]
     }
+}
+
+/// sum_k u_k (u_k . d) V / max(lambda_k, V) over the eigenpairs (lambda_k, u_k) of the symmetric m: one
+/// code for the 2D block and the 3D moment.
+fn bounded_solve<D>(
+    m: nalgebra::OMatrix<f64, D, D>,
+    d: nalgebra::OVector<f64, D>,
+    v: f64,
+) -> nalgebra::OVector<f64, D>
+where
+    D: nalgebra::DimSub<nalgebra::U1>,
+    nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<D, D>
+        + nalgebra::allocator::Allocator<D>
+        + nalgebra::allocator::Allocator<nalgebra::DimDiff<D, nalgebra::U1>>,
+{
+    let e = m.symmetric_eigen();
+    let mut out = nalgebra::OVector::zeros_generic(d.shape_generic().0, nalgebra::Const::<1>);
+    for k in 0..d.len() {
+        let u = e.eigenvectors.column(k);
+        out += u * (u.dot(&d) * v / e.eigenvalues[k].max(v));
+    }
+    out
 }
 
 /// V M_i^-1 d with M_i = sum_j R n_ij n_ij^T dS_ij, the moment that makes the difference part exact for a
