@@ -125,10 +125,7 @@ impl Results {
     /// Reads `dir/bench.json`.
     pub fn read(dir: &Path) -> Result<Results, BenchError> {
         let path = dir.join("bench.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| BenchError::Io {
-            path: path.display().to_string(),
-            cause: e,
-        })?;
+        let text = read_text(&path)?;
         serde_json::from_str(&text).map_err(|e| BenchError::Results {
             path: path.display().to_string(),
             message: e.to_string(),
@@ -159,6 +156,14 @@ pub fn write_outputs(
     );
     plot::draw_pareto(&out.png, &title, &res.rows, peers)?;
     Ok(out)
+}
+
+/// A bench input file's text; a failure names the file.
+pub(crate) fn read_text(path: &Path) -> Result<String, BenchError> {
+    std::fs::read_to_string(path).map_err(|cause| BenchError::Io {
+        path: path.display().to_string(),
+        cause,
+    })
 }
 
 /// Writes bench.json, bench.csv and bench.md into `dir` (what a sweep saves after every point, so that

@@ -149,10 +149,7 @@ impl PeerMeasure {
 impl Peers {
     /// Reads a peers.json.
     pub fn read(path: &Path) -> Result<Peers, BenchError> {
-        let text = std::fs::read_to_string(path).map_err(|e| BenchError::Io {
-            path: path.display().to_string(),
-            cause: e,
-        })?;
+        let text = super::read_text(path)?;
         Peers::parse(&text, &path.display().to_string())
     }
 

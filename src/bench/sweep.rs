@@ -219,10 +219,7 @@ fn valid_name(s: &str) -> bool {
 impl Sweep {
     /// Reads and checks a sweep file.
     pub fn load(path: &Path) -> Result<Sweep, BenchError> {
-        let text = std::fs::read_to_string(path).map_err(|e| BenchError::Io {
-            path: path.display().to_string(),
-            cause: e,
-        })?;
+        let text = super::read_text(path)?;
         Sweep::parse(&text, &path.display().to_string())
     }
 
