@@ -7,7 +7,7 @@ DIR is one run folder (simulate.json, filtered.csv, analysis.json from `fvp simu
 a trials folder (its trials/trial_NN/ folders). For each LABEL: steps, wall time, how far it ran, the time
 the front reaches the far wall, the sensors' first rises and their filtered peaks over 0.4-0.7 s (the
 +-0.05 s filter of `fvp analyze`, in filtered.csv), and the particles that escaped. Several runs give the
-mean and the 95 % Student-t half-width (the `fvp ci` interval); the last column block of each later LABEL
+mean and the 95 % Student-t half-width (acc.py's `mean_hw`); the last column block of each later LABEL
 is its mean minus the first LABEL's.
 """
 import csv
@@ -18,8 +18,9 @@ from pathlib import Path
 
 SENSORS = ["p40mm", "p80mm"]
 WINDOW = (0.4, 0.7)
-# Two-sided 95 % Student-t quantiles for n - 1 = 1..9 degrees of freedom.
-T95 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262]
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "accuracy" / "scripts"))
+from acc import mean_hw  # noqa: E402  (the reports' one Student-t interval)
 
 
 def runs_of(d):
@@ -47,12 +48,9 @@ def figures(run):
 
 
 def interval(values):
-    n = len(values)
-    mean = sum(values) / n
-    if n < 2:
-        return mean, None
-    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
-    return mean, T95[min(n - 2, len(T95) - 1)] * sd / math.sqrt(n)
+    """The mean and its 95 % half-width (None for a single run)."""
+    mean, hw = mean_hw(values)
+    return mean, (None if math.isnan(hw) else hw)
 
 
 def main():
