@@ -4,7 +4,7 @@
 CARGO ?= cargo
 SUDO := $(shell [ "$$(id -u)" = 0 ] || command -v sudo >/dev/null 2>&1 && [ "$$(id -u)" != 0 ] && echo sudo)
 
-.PHONY: setup paraview test demo pipeline reports lint bench skip-savings peers
+.PHONY: setup paraview test demo pipeline reports lint bench skip-savings peers accuracy
 
 DEFAULT_CASE := cases/lobovsky_h300_2d_coarse.toml
 
@@ -53,6 +53,13 @@ demo: pipeline
 reports: setup
 	$(CARGO) run --release -- pipeline $(DEFAULT_CASE) --publish reports/lobovsky_h300_2d_coarse
 	$(CARGO) run --release -- pipeline cases/lobovsky_h300_2d.toml --publish reports/lobovsky_h300_2d
+
+# Issue 21's targets (about four hours of two cores): reports/accuracy/targets.md from the runs in
+# runs/accuracy_targets/ (a run whose result is there is not repeated; ACCURACY_ONLY picks groups or jobs).
+ACCURACY_ONLY ?=
+accuracy: setup
+	$(CARGO) build --release
+	python3 reports/accuracy/targets.py --jobs 2 $(if $(ACCURACY_ONLY),--only $(ACCURACY_ONLY))
 
 # The run-time-against-error sweep (about half an hour): reports/bench/{bench.md,bench.csv,pareto.png}.
 bench: setup
