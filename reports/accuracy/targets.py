@@ -110,21 +110,23 @@ def still_sets(case_method, end):
 
 
 # (group, job name, kind, base case, overrides). Kinds: relax (held to its end), trials, x4.
+CP21 = [("particles", "lattice", '"close_packed"'), ("particles", "effective_radius_over_spacing", "2.1")]
 M2 = "cases/lobovsky_h300_2d.toml"
 M3 = "cases/dam_break_x4.toml"
-JOBS = [
+STILL = [
     ("still", "still_2d_d20", "relax", "cases/bench/still_water_2d.toml",
      [("particles", "spacing_m", "0.02")] + still_sets(method_of(M2), 10.0)),
     ("still", "still_2d_d10", "relax", "cases/bench/still_water_2d.toml",
      [("particles", "spacing_m", "0.01")] + still_sets(method_of(M2), 10.0)),
     ("still", "still_2d_d5", "relax", "cases/bench/still_water_2d.toml",
      [("particles", "spacing_m", "0.005")] + still_sets(method_of(M2), 10.0)),
-    ("still", "still_2d_d20_close_packed", "relax", "cases/bench/still_water_2d.toml",
-     [("particles", "spacing_m", "0.02"), ("particles", "lattice", '"close_packed"')] + still_sets(method_of(M2), 10.0)),
-    ("still", "still_2d_d10_close_packed", "relax", "cases/bench/still_water_2d.toml",
-     [("particles", "spacing_m", "0.01"), ("particles", "lattice", '"close_packed"')] + still_sets(method_of(M2), 10.0)),
     ("still", "still_x2", "relax", "cases/still_water_x2.toml", still_sets(method_of(M3), 10.0)),
     ("still", "still_x4", "relax", "cases/still_water_x4.toml", still_sets(method_of(M3), 3.0)),
+]
+JOBS = STILL + [
+    # The lever of Hypothesis 15: a close-packed start and r_e = 2.1 D, otherwise the same still water.
+    (group, name + "_cp21", kind, base, sets + CP21) for group, name, kind, base, sets in STILL
+] + [
     ("step", "step_d10_2e-4", "trials", M2, fixed(2e-4)),
     ("step", "step_d10_1e-4", "trials", M2, fixed(1e-4)),
     ("step", "step_d10_5e-5", "trials", M2, fixed(5e-5)),
@@ -153,29 +155,36 @@ def run(cmd, log):
     return r.returncode, time.time() - t0
 
 
+def write_variants(job):
+    """The case files of a job, written into VARIANTS: {label: path}."""
+    group, name, kind, base, sets = job
+    if kind != "x4":
+        return {name: variant(name, base, sets)}
+    return {"relax": variant("x4_relax", "cases/still_water_x4.toml", []),
+            "default": variant("x4_default", base, sets + X4_VIEWS),
+            "paper": variant("x4_paper", base, sets + X4_PAPER + X4_VIEWS)}
+
+
 def do_job(job, fvp, runs):
     group, name, kind, base, sets = job
     out = os.path.join(runs, name)
     os.makedirs(out, exist_ok=True)
     log = os.path.join(out, "targets.log")
+    paths = write_variants(job)
     if kind == "relax":
-        path = variant(name, base, sets)
         if not os.path.exists(os.path.join(out, "relax.json")):
-            run([fvp, "relax", path, "-o", out, "--threads", "1", "--force"], log)
+            run([fvp, "relax", paths[name], "-o", out, "--threads", "1", "--force"], log)
     elif kind == "trials":
-        path = variant(name, base, sets)
         if not os.path.exists(os.path.join(out, "trials.json")):
-            run([fvp, "trials", path, "-n", str(TRIALS), "--threads", "1", "-o", out], log)
+            run([fvp, "trials", paths[name], "-n", str(TRIALS), "--threads", "1", "-o", out], log)
     elif kind == "x4":
-        relax_case = variant("x4_relax", "cases/still_water_x4.toml", [])
         relax = os.path.join(out, "relax")
         if not os.path.exists(os.path.join(relax, "relax.h5")):
-            run([fvp, "relax", relax_case, "-o", relax, "--threads", "1", "--force"], log)
-        for label, s in (("default", []), ("paper", X4_PAPER)):
-            path = variant(f"x4_{label}", base, s + X4_VIEWS)
+            run([fvp, "relax", paths["relax"], "-o", relax, "--threads", "1", "--force"], log)
+        for label in ("default", "paper"):
             d = os.path.join(out, label)
             if not os.path.exists(os.path.join(d, "analysis.json")):
-                run([fvp, "simulate", path, "--from", os.path.join(relax, "relax.h5"), "-o", d, "--force",
+                run([fvp, "simulate", paths[label], "--from", os.path.join(relax, "relax.h5"), "-o", d, "--force",
                      "--threads", "1"], log)
                 run([fvp, "analyze", d], log)
             if not os.path.isdir(os.path.join(d, "plots")):
@@ -368,17 +377,17 @@ def tables(runs):
     md += ["## Still water, no damping, no density term", "",
            "Target: stable; the fitted bottom pressure within 0.5 % of rho g h and its slope within 1 %; the "
            "largest speed after 0.5 s under 0.01 m/s.", "",
-           "| run | D, mm | fluid | reached / asked, s | bottom pressure | slope | largest speed after 0.5 s | steps, wall time | target |",
+           "| run | D, mm | fluid | reached / asked, s | bottom pressure, off rho g h by | slope - 1 | largest speed after 0.5 s | steps, wall time | target |",
            "|---|---|---|---|---|---|---|---|---|"]
-    for name, end in (("still_2d_d20", 10.0), ("still_2d_d10", 10.0), ("still_2d_d5", 10.0),
-                      ("still_2d_d20_close_packed", 10.0), ("still_2d_d10_close_packed", 10.0),
-                      ("still_x2", 10.0), ("still_x4", 3.0)):
+    for name, end in [(n + k, e) for k in ("", "_cp21") for n, e in
+                      (("still_2d_d20", 10.0), ("still_2d_d10", 10.0), ("still_2d_d5", 10.0),
+                       ("still_x2", 10.0), ("still_x4", 3.0))]:
         r = still_row(runs, name, end)
         if r is None:
             md.append(f"| {name} | | | not run | | | | | |")
             continue
         md.append(f"| {name} | {r['spacing'] * 1e3:g} | {r['fluid']} | {r['reached']:.2f} / {end:g} | "
-                  f"{pct(r['err'])} | {pct(r['slope'])} | {r['vmax']:.4f} m/s at {r['tmax']:.2f} s | "
+                  f"{100 * r['err']:.2f} % | {100 * r['slope']:+.2f} % | {r['vmax']:.4f} m/s at {r['tmax']:.2f} s | "
                   f"{r['steps']}, {r['wall']:.0f} s | {'met' if r['ok'] else '**missed**'} |")
     lines, changes = step_table(runs)
     md += ["", "## Convergence in the step: Lobovsky 2D, D = 10 mm", "",
@@ -437,11 +446,16 @@ def main():
         if not os.access(a.fvp, os.X_OK):
             sys.exit(f"error: no fvp binary at {a.fvp}: build it with `cargo build --release` or pass --fvp")
         # The longest first, so that the pool ends together.
-        order = {"still_2d_d5": 0, "space2d_d5": 1, "x4": 2, "still_x4": 3, "still_x2": 4}
-        jobs.sort(key=lambda j: order.get(j[1], 10))
+        # By what a partial run is worth first, the longest first among equals.
+        order = ["space2d_d5", "still_2d_d5_cp21", "x4", "still_2d_d20", "still_2d_d10", "still_2d_d20_cp21",
+                 "still_2d_d10_cp21", "still_x2_cp21", "still_x4_cp21", "space2d_d20", "space2d_d10",
+                 "still_x4", "still_x2", "still_2d_d5"]
+        jobs.sort(key=lambda j: order.index(j[1]) if j[1] in order else len(order))
         with cf.ThreadPoolExecutor(a.jobs) as pool:
             for f in cf.as_completed([pool.submit(do_job, j, a.fvp, runs) for j in jobs]):
                 print(f"done: {f.result()}", flush=True)
+    for j in JOBS:
+        write_variants(j)
     tables(runs)
 
 
