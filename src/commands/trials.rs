@@ -96,5 +96,16 @@ pub fn run(a: TrialsArgs) -> anyhow::Result<()> {
         s.undecided,
         dir.join("trials.json").display()
     );
+    if let Some(first) = s.stopped.first() {
+        bail!(
+            "{} of {} trials stopped before the end (trial {} at t = {:.4} s: {}); trials.json summarises the {} that finished",
+            s.stopped.len(),
+            opts.count,
+            first.trial,
+            first.time_s,
+            first.reason,
+            s.count
+        );
+    }
     Ok(())
 }

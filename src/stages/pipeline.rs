@@ -460,8 +460,12 @@ impl Job {
         Ok((
             out,
             format!(
-                "{} trials; {} of {} tolerances met on the interval, {} undecided",
+                "{} trials{}; {} of {} tolerances met on the interval, {} undecided",
                 s.count,
+                match s.stopped.len() {
+                    0 => String::new(),
+                    n => format!(" ({n} more stopped before the end: see trials.json)"),
+                },
                 s.passed,
                 s.tolerances.len(),
                 s.undecided

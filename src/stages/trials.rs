@@ -12,8 +12,9 @@ use crate::analysis::run::analyze_run;
 use crate::analysis::stats::{confidence_interval, ConfidenceInterval};
 use crate::case::Case;
 use crate::engine::time_step::StepReport;
+use crate::io::archive::{file_hash, inspect, sha256_hex};
 pub use crate::stages::perturbation::Perturbation;
-use crate::stages::simulate::{simulate, SimulateOptions};
+use crate::stages::simulate::{simulate, SimulateOptions, SimulateSummary};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -75,6 +76,20 @@ pub struct TrialsSummary {
     pub passed: usize,
     pub failed: usize,
     pub undecided: usize,
+    /// The trials whose run stopped before the end (unstable, or the solve did not converge): results
+    /// of the method, kept beside the ensemble, which is over the trials that finished.
+    #[serde(default)]
+    pub stopped: Vec<StoppedTrial>,
+}
+
+/// A trial whose run stopped before the case's end time.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct StoppedTrial {
+    pub trial: usize,
+    /// Its folder, relative to the run folder (the run's files up to the stop are there).
+    pub dir: String,
+    pub time_s: f64,
+    pub reason: String,
 }
 
 /// One metric over the trials.
@@ -117,8 +132,13 @@ pub fn run_trials(
         return Err(TrialsError::TooFew(opts.count));
     }
     let relax = opts.dir.join("relax.h5");
+    let relax_hash = file_hash(&relax).map_err(|e| TrialsError::Io {
+        path: relax.display().to_string(),
+        message: e.to_string(),
+    })?;
     let mut analyses = Vec::new();
     let mut folders = Vec::new();
+    let mut stopped = Vec::new();
     for k in 1..=opts.count {
         let rel = format!("trials/trial_{k:02}");
         let dir = opts.dir.join(&rel);
@@ -127,33 +147,45 @@ pub fn run_trials(
             dir: dir.display().to_string(),
             message,
         };
-        let sim = SimulateOptions {
-            out_dir: dir.clone(),
-            from: Some(relax.clone()),
-            force: true,
-            resume: false,
-            perturb: Some(Perturbation {
-                seed: k as u64,
-                amplitude_over_spacing: opts.amplitude_over_spacing,
-            }),
+        let perturb = Perturbation {
+            seed: k as u64,
+            amplitude_over_spacing: opts.amplitude_over_spacing,
         };
-        let out = simulate(case, text, &sim, stop, |rep, _| on(k, rep))
-            .map_err(|e| fail(e.to_string()))?;
-        if let Some(e) = &out.error {
-            return Err(fail(format!(
-                "the run stopped at t = {:.4} s: {e}",
-                out.summary.run.sim_time_s
-            )));
-        }
-        if out.summary.interrupted {
-            return Err(TrialsError::Interrupted(k));
+        let summary = match earlier_trial(&dir, text, &relax_hash, &perturb) {
+            Some(s) => s,
+            None => {
+                let sim = SimulateOptions {
+                    out_dir: dir.clone(),
+                    from: Some(relax.clone()),
+                    force: true,
+                    resume: false,
+                    perturb: Some(perturb),
+                };
+                let out = simulate(case, text, &sim, stop, |rep, _| on(k, rep))
+                    .map_err(|e| fail(e.to_string()))?;
+                if out.summary.interrupted {
+                    return Err(TrialsError::Interrupted(k));
+                }
+                out.summary
+            }
+        };
+        if let Some(e) = &summary.error {
+            // One draw of the method going unstable is a result: keep it, and go on with the others.
+            stopped.push(StoppedTrial {
+                trial: k,
+                dir: rel,
+                time_s: summary.run.sim_time_s,
+                reason: e.clone(),
+            });
+            continue;
         }
         let a = analyze_run(&dir, opts.experiment.as_deref(), opts.data_dir.as_deref())
             .map_err(|e| fail(e.to_string()))?;
         analyses.push(a);
         folders.push(rel);
     }
-    let summary = ensemble(case, opts, folders, &analyses)?;
+    let mut summary = ensemble(case, opts, folders, &analyses)?;
+    summary.stopped = stopped;
     let path = opts.dir.join("trials.json");
     let text = serde_json::to_string_pretty(&summary).expect("plain data serialises") + "\n";
     std::fs::write(&path, text).map_err(|e| TrialsError::Io {
@@ -161,6 +193,24 @@ pub fn run_trials(
         message: e.to_string(),
     })?;
     Ok(summary)
+}
+
+/// A trial already in `dir` from the same case text, relax file and perturbation, run to its end or to
+/// a stop (an ensemble that was interrupted, or is being extended): its summary, so it is not run again.
+fn earlier_trial(
+    dir: &Path,
+    text: &str,
+    relax_hash: &str,
+    perturb: &Perturbation,
+) -> Option<SimulateSummary> {
+    let json = std::fs::read_to_string(dir.join("simulate.json")).ok()?;
+    let s: SimulateSummary = serde_json::from_str(&json).ok()?;
+    let archive = inspect(&dir.join("run.h5")).ok()?;
+    let same = archive.case_sha256 == sha256_hex(text.as_bytes())
+        && s.initial_layout.contains(&format!("(sha256 {relax_hash})"))
+        && s.initial_layout.ends_with(&perturb.describe())
+        && !s.interrupted;
+    same.then_some(s)
 }
 
 /// The ensemble of the trials' analyses: every metric's values and interval, the case's tolerances
@@ -231,6 +281,7 @@ pub fn ensemble(
         undecided: count("undecided"),
         metrics,
         tolerances,
+        stopped: Vec::new(),
     })
 }
 

@@ -221,3 +221,65 @@ fn an_unstable_step_leaves_the_state_before_it() {
          (the run's last snapshot then holds the blown-up state)"
     );
 }
+
+#[test]
+fn trials_that_go_unstable_are_kept_in_trials_json_and_fail_the_command() {
+    // The too-long step for the dam break, a sound one for the relaxation before it: every trial stops.
+    let text = TOO_LONG_A_STEP.replace("[time]", "[gate]\nx_m = 0.3\n[relax]\nmin_time_s = 0.02\nend_time_s = 0.05\n[relax.time]\npolicy = \"fixed\"\ndt_s = 1.0e-3\n[time]");
+    let dir = tempfile::tempdir().unwrap();
+    let case = write_case(dir.path(), &text);
+    let out = dir.path().join("run");
+    let r = fvp()
+        .args(["trials", "-n", "2", "--threads", "1", "-o"])
+        .arg(&out)
+        .arg(&case)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "stderr: {stderr}");
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with("error:"))
+        .unwrap_or_else(|| panic!("no error line: {stderr}"));
+    for what in [
+        "2 of 2 trials stopped",
+        "trial 1 at t =",
+        "unstable",
+        "trials.json",
+    ] {
+        assert!(line.contains(what), "{what:?} missing from {line:?}");
+    }
+    // The stops are results, written down with their folders, which keep the runs up to the stop.
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("trials.json")).unwrap()).unwrap();
+    let stopped = s["stopped"].as_array().unwrap();
+    assert_eq!(stopped.len(), 2, "{s}");
+    assert_eq!(s["count"].as_u64(), Some(0), "{s}");
+    for (k, t) in stopped.iter().enumerate() {
+        assert_eq!(t["trial"].as_u64(), Some(k as u64 + 1));
+        assert!(t["reason"].as_str().unwrap().contains("unstable"), "{t}");
+        let time = t["time_s"].as_f64().unwrap();
+        assert!(time > 0.0 && time < 1.0, "{t}");
+        assert!(out
+            .join(t["dir"].as_str().unwrap())
+            .join("simulate.json")
+            .exists());
+    }
+    // Run again, the trials are not: each folder already holds that trial, same case, layout and seed.
+    let archive = out.join("trials/trial_01/run.h5");
+    let before = std::fs::metadata(&archive).unwrap().modified().unwrap();
+    let again = fvp()
+        .args(["trials", "-n", "2", "--threads", "1", "-o"])
+        .arg(&out)
+        .arg(&case)
+        .output()
+        .unwrap();
+    assert_eq!(again.status.code(), Some(1));
+    assert_eq!(
+        std::fs::metadata(&archive).unwrap().modified().unwrap(),
+        before
+    );
+    let s2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("trials.json")).unwrap()).unwrap();
+    assert_eq!(s2["stopped"], s["stopped"]);
+}
