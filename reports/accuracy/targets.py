@@ -62,11 +62,16 @@ def variant(name, base, sets):
     text = re.sub(r'^experiment = "(.*)"', lambda m: f'experiment = "{os.path.normpath(os.path.join(rel, m.group(1)))}"',
                   text, flags=re.M)
     for section, key, value in sets:
-        if value is None:
+        if section == "text":
+            # A literal replacement, for what set_key cannot reach (an array of tables such as [[water]]).
+            assert key in text, f"{base} has no {key!r}"
+            text = text.replace(key, value)
+        elif value is None:
             text = del_key(text, section, key)
         else:
             text = set_key(text, section, key, value)
-    changed = ", ".join(f"{sec}.{k}" + (" removed" if v is None else f" = {v}") for sec, k, v in sets) or "nothing"
+    changed = ", ".join(f"'{k}' -> '{v}'" if sec == "text" else f"{sec}.{k}" + (" removed" if v is None else f" = {v}")
+                        for sec, k, v in sets) or "nothing"
     text = (f"# Written by reports/accuracy/targets.py from {base}; changed: {changed}.\n"
             "# The comments below are the base case's.\n" + text)
     os.makedirs(VARIANTS, exist_ok=True)
@@ -138,12 +143,18 @@ JOBS = STILL + [
     ("space3d", "space3d_d25.4", "trials", "cases/lobovsky_h300_3d.toml", [("particles", "spacing_m", "0.0254")]),
     ("space3d", "space3d_d19.05", "trials", "cases/lobovsky_h300_3d.toml",
      [("particles", "spacing_m", "0.01905")]),
+    # At 19.05 mm the tank and the water snap to 1.6193 and 0.5906 m, the coarser D to 1.6002 and 0.6096 m:
+    # this one gives 19.05 mm the coarser D's geometry, so that only D changes.
+    ("space3d", "space3d_d19.05_same", "trials", "cases/lobovsky_h300_3d.toml",
+     [("particles", "spacing_m", "0.01905"), ("tank", "length_m", "1.6002"), ("gate", "x_m", "0.6096"),
+      ("text", "x_m = [0.0, 0.6]", "x_m = [0.0, 0.6096]"), ("text", "centre_m = [1.61,", "centre_m = [1.6002,")]),
     ("x4", "x4", "x4", M3, []),
 ]
 X4_PAPER = [("method", "wall_pressure", '"paper"'), ("method", "gradient", '"paper"'),
             ("method", "clip_negative_pressure", "true")] + fixed(1e-4)
 # The bird's-eye views: the run of the surge, the impact, the run-up and its fall.
 X4_VIEWS = [("validation", "snapshot_times_s", "[0.2, 0.4, 0.5, 0.7, 1.0]")]
+X4_KEPT = (0.4, 0.5, 0.7)
 
 
 def run(cmd, log):
@@ -188,7 +199,7 @@ def do_job(job, fvp, runs):
                      "--threads", "1"], log)
                 run([fvp, "analyze", d], log)
             if not os.path.isdir(os.path.join(d, "plots")):
-                run([fvp, "plot", d, "--threads", "1"], log)
+                run([fvp, "plot", d, "--threads", "1", "--width", "900", "--height", "600"], log)
     return name
 
 
@@ -235,6 +246,19 @@ def iv(t, probe, metric):
         return None
 
 
+def finished(runs, name):
+    """How many trials finished, and which stopped (trials.json's `stopped`)."""
+    t = trials(runs, name)
+    if t is None:
+        return "-"
+    stopped = t.get("stopped", [])
+    cell = f"{t['count']} of {t['count'] + len(stopped)}"
+    for x in stopped:
+        reason = x["reason"].split(":")[0]
+        cell += f"; trial {x['trial']} stopped at {x['time_s']:.3f} s ({reason})"
+    return cell
+
+
 def steps_and_time(runs, name):
     import glob
     sj = [json.load(open(f)) for f in sorted(glob.glob(os.path.join(runs, name, "trials", "*", "simulate.json")))]
@@ -243,6 +267,21 @@ def steps_and_time(runs, name):
     st = [s["steps"] for s in sj]
     w = [s["wall_time_s"] for s in sj]
     return f"{min(st)}-{max(st)} steps, {np.mean(w):.0f} s"
+
+
+def geometry(runs, name):
+    """The snapped tank length and the water's end (the gate's first particle less half a spacing)."""
+    try:
+        rj = json.load(open(os.path.join(runs, name, "relax.json")))
+        with h5py.File(os.path.join(runs, name, "relax.h5"), "r") as f:
+            kind = f["Step#0/kind"][()]
+            x = f["Step#0/vectors/position"][()][:, 0]
+    except (FileNotFoundError, OSError):
+        return "-"
+    if not (kind == 2).any():
+        return f"tank {rj['tank_snapped_m'][0]:.4f} m"
+    end = x[kind == 2].min() - rj["spacing_m"] / 2
+    return f"tank {rj['tank_snapped_m'][0]:.4f} m, water to {end:.4f} m, water depth {rj['hydrostatic']['depth_m']:.4f} m"
 
 
 ERRORS = (
@@ -264,19 +303,26 @@ def fmt_iv(x, unit):
     return f"{x[0] * s:+.1f} ± {x[1] * s:.1f}" if unit in ("%", "ms") else f"{x[0] * s:.2f} ± {x[1] * s:.2f}"
 
 
-def space_table(runs, names, labels):
+def space_table(runs, names, labels, extra=()):
+    """Errors per D; the verdict over `names` in order. `extra` (name, label) columns are shown beside,
+    outside the verdict."""
+    names, labels = list(names) + [n for n, _ in extra], list(labels) + [lab for _, lab in extra]
     ts = [trials(runs, n) for n in names]
+    k = len(names) - len(extra)
     lines = ["| error against the measurement | " + " | ".join(labels) + " | verdict |",
              "|---" * (len(labels) + 2) + "|",
-             "| wall time per trial | " + " | ".join(steps_and_time(runs, n) for n in names) + " | |"]
+             "| wall time per trial | " + " | ".join(steps_and_time(runs, n) for n in names) + " | |",
+             "| geometry as snapped | " + " | ".join(geometry(runs, n) for n in names) + " | |",
+             "| trials finished | " + " | ".join(finished(runs, n) for n in names) + " | |"]
     verdicts = []
     for label, probe, metric, unit in ERRORS:
         xs = [iv(t, probe, metric) for t in ts]
         cells = [fmt_iv(x, unit) for x in xs]
         v = "-"
-        if all(x is not None for x in xs):
+        if all(x is not None for x in xs[:k]):
+            xs_v = xs[:k]
             # Each refinement: the error's size falls, or the two means lie within their half-widths combined.
-            ok = all(abs(b[0]) <= abs(a[0]) or abs(b[0] - a[0]) <= a[1] + b[1] for a, b in zip(xs, xs[1:]))
+            ok = all(abs(b[0]) <= abs(a[0]) or abs(b[0] - a[0]) <= a[1] + b[1] for a, b in zip(xs_v, xs_v[1:]))
             v = "falls or within spread" if ok else "**grows beyond spread**"
             verdicts.append(ok)
         lines.append(f"| {label} ({unit}) | " + " | ".join(cells) + f" | {v} |")
@@ -289,7 +335,8 @@ def step_table(runs):
     ts = [trials(runs, n) for n in names]
     lines = ["| simulated, against the measurement | " + " | ".join(labels) + " | 1e-4 -> 5e-5 s |",
              "|---" * (len(labels) + 2) + "|",
-             "| wall time per trial | " + " | ".join(steps_and_time(runs, n) for n in names) + " | |"]
+             "| wall time per trial | " + " | ".join(steps_and_time(runs, n) for n in names) + " | |",
+             "| trials finished | " + " | ".join(finished(runs, n) for n in names) + " | |"]
     changes = []
     for k in (1, 2, 3):
         for what, metric in (("filtered peak", "peak_error_rel"), ("impulse", "impulse_rel")):
@@ -336,15 +383,18 @@ def x4_figures(runs):
         plots = os.path.join(d, "plots")
         if os.path.isdir(plots):
             os.makedirs(FIGURES, exist_ok=True)
+            # The sensors, and three of the views: the surge before the wall, the impact, the run-up.
             for f in os.listdir(plots):
-                if f.endswith(".png") and (f.startswith("pressure_") or f.startswith("snapshot_")):
+                view = f.startswith("snapshot_t") and any(abs(float(f[10:-4]) - t) < 0.005 for t in X4_KEPT)
+                if f.endswith(".png") and (f.startswith("pressure_") or view):
                     shutil.copy(os.path.join(plots, f), os.path.join(FIGURES, f"x4_{label}_{f}"))
     return out
 
 
 def x4_table(runs):
     rows = x4_figures(runs)
-    lines = ["| figure | " + " | ".join(r[0] for r in rows) + " |", "|---" * (len(rows) + 1) + "|"]
+    names = {"default": "the case's method", "paper": "paper mode"}
+    lines = ["| figure | " + " | ".join(names[r[0]] for r in rows) + " |", "|---" * (len(rows) + 1) + "|"]
     figs = {}
     for label, a, s in rows:
         if a is None:
@@ -401,32 +451,32 @@ def tables(runs):
     md += ["", "## Convergence in space: Lobovsky 2D, D = 20, 10, 5 mm (the case's step)", "",
            "Target: each error falls with D, or stays within the spread (the two means within their "
            "half-widths combined).", ""] + lines
-    lines, v3 = space_table(runs, ["space3d_d38.1", "space3d_d25.4", "space3d_d19.05"],
-                            ["D = 38.1 mm", "D = 25.4 mm", "D = 19.05 mm"])
+    lines, v3 = space_table(runs, ["space3d_d38.1", "space3d_d25.4", "space3d_d19.05_same"],
+                            ["D = 38.1 mm", "D = 25.4 mm", "D = 19.05 mm, the coarser D's geometry"],
+                            extra=[("space3d_d19.05", "D = 19.05 mm, as snapped")])
     md += ["", "## Convergence in space: Lobovsky 3D, D = 38.1, 25.4, 19.05 mm (the case's step)", "",
-           "The tank's extents are snapped to whole multiples of D (`fvp` warns of each move): at these D "
-           "the tank is 1.600 m long instead of 1.61 and the water 0.6096 x 0.3048 m (0.5906 m long at "
-           "19.05 mm).", ""] + lines
+           "The tank's extents are snapped to whole multiples of D (`fvp` warns of each move), so the "
+           "geometry itself moves with D (the row \"geometry as snapped\"; Lobovsky's is a 1.61 m tank, water "
+           "0.6 x 0.3 m). The verdict compares the first three columns, which share one geometry; the last "
+           "is the case as it snaps at 19.05 mm, 38 mm longer from the water to the far wall.", ""] + lines
     rows, ok = d5_targets(runs)
     md += ["", "## Lobovsky 2D at D = 5 mm against the measurement (the case's step)", "",
+           f"Trials finished: {finished(runs, 'space2d_d5')}.", "",
            "| figure | mean ± 95 % half-width | target | |", "|---|---|---|---|"] + rows
     lines, _ = x4_table(runs)
     md += ["", "## The paper's X4 dam break: the case's method beside paper mode", "",
            "One relaxed layout (`cases/still_water_x4.toml`), then each method from it to 1.5 s: the case's "
            "(`cases/dam_break_x4.toml`, Courant 0.1) and paper mode (the paper's walls and gradient, negative "
            "pressures clipped, the fixed 1e-4 s). `fvp analyze` figures; the plots are `fvp plot`'s.", ""] + lines
-    md += [""]
-    for label in ("default", "paper"):
-        for p in ("p40mm", "p80mm"):
-            f = f"figures/x4_{label}_pressure_{p}.png"
-            if os.path.exists(os.path.join(HERE, f)):
-                md.append(f"![X4 {label}, {p}]({f})")
-    snaps = sorted(f for f in os.listdir(FIGURES) if f.startswith("x4_default_snapshot_")) \
-        if os.path.isdir(FIGURES) else []
-    for f in snaps:
-        t = f[len("x4_default_snapshot_"):-4]
-        md.append(f"\nBird's-eye view at {t}: the case's method (left), paper mode (right)\n")
-        md.append(f"![default {t}](figures/{f}) ![paper {t}](figures/x4_paper_snapshot_{t}.png)")
+    md += ["", "| | the case's method | paper mode |", "|---|---|---|"]
+    for p in ("p40mm", "p80mm"):
+        md.append(f"| {p}, raw and filtered | ![case {p}](figures/x4_default_pressure_{p}.png) | "
+                  f"![paper {p}](figures/x4_paper_pressure_{p}.png) |")
+    figs = sorted(os.listdir(FIGURES)) if os.path.isdir(FIGURES) else []
+    # The two runs' snapshots fall at nearly the same times (the Courant steps end a step later).
+    for a, b in zip(*[[f for f in figs if f.startswith(f"x4_{lab}_snapshot_t")] for lab in ("default", "paper")]):
+        t = a[len("x4_default_snapshot_t"):-4]
+        md.append(f"| bird's-eye view, t = {t} s | ![case {t}](figures/{a}) | ![paper {t}](figures/{b}) |")
     open(OUT, "w").write("\n".join(md) + "\n")
     print(f"wrote {os.path.relpath(OUT, ROOT)}")
 
@@ -449,7 +499,8 @@ def main():
         # By what a partial run is worth first, the longest first among equals.
         order = ["space2d_d5", "still_2d_d5_cp21", "x4", "still_2d_d20", "still_2d_d10", "still_2d_d20_cp21",
                  "still_2d_d10_cp21", "still_x2_cp21", "still_x4_cp21", "space2d_d20", "space2d_d10",
-                 "still_x4", "still_x2", "still_2d_d5"]
+                 "still_x4", "still_x2", "step_d10_1e-4", "step_d10_5e-5", "step_d10_2e-4", "step_d10_c0.2",
+                 "still_2d_d5"]
         jobs.sort(key=lambda j: order.index(j[1]) if j[1] in order else len(order))
         with cf.ThreadPoolExecutor(a.jobs) as pool:
             for f in cf.as_completed([pool.submit(do_job, j, a.fvp, runs) for j in jobs]):
