@@ -8,7 +8,7 @@
 //!   1 and the message on stderr) rather than writing non-finite values, and the state it stops in is
 //!   the state before the failed step, not the blown-up one.
 
-use super::support::{fvp, write_case};
+use super::support::{assert_fails_with, fvp, write_case};
 use fvp::case::Case;
 use fvp::engine::scene::Scene;
 use fvp::engine::time_step::{SimError, Simulation};
@@ -160,16 +160,8 @@ fn a_run_beyond_its_stable_time_step_stops_with_a_clear_message() {
         .arg(&out)
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&r.stderr);
-    assert_eq!(r.status.code(), Some(1), "stderr: {stderr}");
     // One line that says what happened, when, and what to do.
-    let line = stderr
-        .lines()
-        .find(|l| l.starts_with("error:"))
-        .unwrap_or_else(|| panic!("no error line: {stderr}"));
-    for what in ["unstable", "reduce the time step", "run.h5"] {
-        assert!(line.contains(what), "{what:?} missing from {line:?}");
-    }
+    assert_fails_with(&r, &["unstable", "reduce the time step", "run.h5"]);
     // Everything written up to the failure is finite (no NaN or inf reached the files).
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("simulate.json")).unwrap()).unwrap();
@@ -229,26 +221,23 @@ fn trials_that_go_unstable_are_kept_in_trials_json_and_fail_the_command() {
     let dir = tempfile::tempdir().unwrap();
     let case = write_case(dir.path(), &text);
     let out = dir.path().join("run");
-    let r = fvp()
-        .args(["trials", "-n", "2", "--threads", "1", "-o"])
-        .arg(&out)
-        .arg(&case)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&r.stderr);
-    assert_eq!(r.status.code(), Some(1), "stderr: {stderr}");
-    let line = stderr
-        .lines()
-        .find(|l| l.starts_with("error:"))
-        .unwrap_or_else(|| panic!("no error line: {stderr}"));
-    for what in [
-        "2 of 2 trials stopped",
-        "trial 1 at t =",
-        "unstable",
-        "trials.json",
-    ] {
-        assert!(line.contains(what), "{what:?} missing from {line:?}");
-    }
+    let trials = || {
+        fvp()
+            .args(["trials", "-n", "2", "--threads", "1", "-o"])
+            .arg(&out)
+            .arg(&case)
+            .output()
+            .unwrap()
+    };
+    assert_fails_with(
+        &trials(),
+        &[
+            "2 of 2 trials stopped",
+            "trial 1 at t =",
+            "unstable",
+            "trials.json",
+        ],
+    );
     // The stops are results, written down with their folders, which keep the runs up to the stop.
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("trials.json")).unwrap()).unwrap();
@@ -268,13 +257,7 @@ fn trials_that_go_unstable_are_kept_in_trials_json_and_fail_the_command() {
     // Run again, the trials are not: each folder already holds that trial, same case, layout and seed.
     let archive = out.join("trials/trial_01/run.h5");
     let before = std::fs::metadata(&archive).unwrap().modified().unwrap();
-    let again = fvp()
-        .args(["trials", "-n", "2", "--threads", "1", "-o"])
-        .arg(&out)
-        .arg(&case)
-        .output()
-        .unwrap();
-    assert_eq!(again.status.code(), Some(1));
+    assert_eq!(trials().status.code(), Some(1));
     assert_eq!(
         std::fs::metadata(&archive).unwrap().modified().unwrap(),
         before

@@ -49,6 +49,19 @@ pub fn assert_refuses_overwrite(stage: &str, case: &Path, out: &Path) {
     assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
 }
 
+/// Asserts that fvp failed with exit code 1 and one `error:` line holding every word of `words`.
+pub fn assert_fails_with(out: &Output, words: &[&str]) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with("error:"))
+        .unwrap_or_else(|| panic!("no error line: {stderr}"));
+    for what in words {
+        assert!(line.contains(what), "{what:?} missing from {line:?}");
+    }
+}
+
 /// Writes case text to `dir/case.toml` and returns its path.
 pub fn write_case(dir: &Path, text: &str) -> std::path::PathBuf {
     let p = dir.join("case.toml");
