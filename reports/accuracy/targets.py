@@ -22,13 +22,13 @@ still water, and paper mode's X4 at the fixed step, are the long ones).
 """
 import argparse
 import concurrent.futures as cf
+import glob
 import json
 import os
 import re
 import shutil
 import subprocess
 import sys
-import time
 import tomllib
 from pathlib import Path
 
@@ -158,12 +158,11 @@ X4_KEPT = (0.4, 0.5, 0.7)
 
 
 def run(cmd, log):
-    t0 = time.time()
+    """Runs cmd with its output appended to log; a failed run shows in the tables as its own files say."""
     with open(log, "a") as f:
         f.write("$ " + " ".join(cmd) + "\n")
         f.flush()
-        r = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT)
-    return r.returncode, time.time() - t0
+        subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT)
 
 
 def write_variants(job):
@@ -206,8 +205,8 @@ def do_job(job, fvp, runs):
 # ---------------------------------------------------------------------------------------------- tables
 
 
-def pct(x, hw=None):
-    return f"{100 * x:+.1f} ± {100 * hw:.1f} %" if hw is not None else f"{100 * x:+.1f} %"
+def pct(x):
+    return f"{100 * x:+.1f} %"
 
 
 def still_row(runs, name, end):
@@ -260,7 +259,6 @@ def finished(runs, name):
 
 
 def steps_and_time(runs, name):
-    import glob
     sj = [json.load(open(f)) for f in sorted(glob.glob(os.path.join(runs, name, "trials", "*", "simulate.json")))]
     if not sj:
         return "-"
@@ -368,7 +366,7 @@ def d5_targets(runs):
     return rows, ok
 
 
-def x4_figures(runs):
+def copy_x4_figures(runs):
     base = os.path.join(runs, "x4")
     out = []
     for label in ("default", "paper"):
@@ -392,7 +390,7 @@ def x4_figures(runs):
 
 
 def x4_table(runs):
-    rows = x4_figures(runs)
+    rows = copy_x4_figures(runs)
     names = {"default": "the case's method", "paper": "paper mode"}
     lines = ["| figure | " + " | ".join(names[r[0]] for r in rows) + " |", "|---" * (len(rows) + 1) + "|"]
     figs = {}
