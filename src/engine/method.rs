@@ -601,21 +601,52 @@ pub fn gradient_with(
     self_term: SelfTerm,
     form: GradientForm,
 ) -> [f64; 3] {
-    let (sv, mut diff) = gradient_parts(g, pairs, xi, pos, pi, p, clamp_lambda);
-    match form {
-        GradientForm::Paper => {}
-        GradientForm::Renormalized => diff = renormalise(g, pairs, xi, pos, diff),
-        GradientForm::RenormalizedBounded => diff = renormalise_bounded(g, pairs, xi, pos, diff),
-    }
     let ps = match self_term {
         SelfTerm::Signed => pi,
         SelfTerm::Positive => pi.max(0.0),
     };
+    if form == GradientForm::Adjoint {
+        return adjoint_gradient(g, pairs, xi, pos, ps, p, clamp_lambda);
+    }
+    let (sv, mut diff) = gradient_parts(g, pairs, xi, pos, pi, p, clamp_lambda);
+    match form {
+        GradientForm::Paper | GradientForm::Adjoint => {}
+        GradientForm::Renormalized => diff = renormalise(g, pairs, xi, pos, diff),
+        GradientForm::RenormalizedBounded => diff = renormalise_bounded(g, pairs, xi, pos, diff),
+    }
     [
         ps * sv[0] + diff[0],
         ps * sv[1] + diff[1],
         ps * sv[2] + diff[2],
     ]
+}
+
+/// -D^T of the divergence (docs/method.md §6): sum_j lambda_ij (p_i + p_j) n_ij dS_ij, with p_i = `pi`.
+/// Exact for a linear field where sum_j lambda n dS = 0 and M_i = V I (the lattice's interior); elsewhere
+/// its error, 2 p_i sum_j lambda n dS, pushes a particle away from where its neighbours crowd.
+#[inline]
+fn adjoint_gradient(
+    g: &Geometry,
+    pairs: &[Pair],
+    xi: &[f64; 3],
+    pos: &[[f64; 3]],
+    pi: f64,
+    p: &[f64],
+    clamp_lambda: bool,
+) -> [f64; 3] {
+    let mut s = [0.0; 3];
+    for q in pairs {
+        let mut lambda = g.radius * q.inv_r();
+        if clamp_lambda && lambda > 1.0 {
+            lambda = 1.0;
+        }
+        let f = lambda * (pi + p[q.j as usize]) * q.ds();
+        let n = q.n(xi, pos);
+        for k in 0..3 {
+            s[k] += f * n[k];
+        }
+    }
+    s
 }
 
 /// M_i = sum_j R n_ij n_ij^T dS_ij over i's pairs.
@@ -1152,6 +1183,97 @@ mod tests {
                     "{dim:?}: {a:?} {b:?}"
                 );
             }
+        }
+    }
+
+    /// The adjoint gradient is -D^T to rounding on a disordered cluster with a free surface: the power of
+    /// the pressure forces, -sum_i u_i . G_i(p), equals sum_i p_i D_i(u) for any p and u, so a field the
+    /// divergence calls solenoidal takes no work from them. The paper's gradient is not.
+    #[test]
+    fn adjoint_gradient_is_the_divergence_s_negative_adjoint() {
+        for dim in [Dimension::Two, Dimension::Three] {
+            let g = Geometry::new(dim, 0.02, 2.1, AngleFunction::Arcsin);
+            let third = if dim == Dimension::Three { 1.0 } else { 0.0 };
+            // A 4 x 4 (x 4) block of particles jittered by up to 0.3 D: every particle is near a surface.
+            let hash = |k: usize| ((k as f64 * 12.9898).sin() * 43758.5453).fract();
+            let mut xs = Vec::new();
+            for i in 0..4 {
+                for j in 0..if dim == Dimension::Three { 4 } else { 1 } {
+                    for k in 0..4 {
+                        let n = xs.len();
+                        let c = [i as f64, j as f64, k as f64];
+                        xs.push([0, 1, 2].map(|a| {
+                            let jitter = if a == 1 { third } else { 1.0 } * 0.3 * hash(3 * n + a);
+                            (c[a] + jitter) * g.spacing
+                        }));
+                    }
+                }
+            }
+            let pairs: Vec<Vec<Pair>> = (0..xs.len())
+                .map(|i| {
+                    (0..xs.len())
+                        .filter_map(|j| pair(&g, &xs[i], &xs[j], j as u32))
+                        .collect()
+                })
+                .collect();
+            let p: Vec<f64> = (0..xs.len())
+                .map(|i| 1000.0 * (1.0 + hash(7 * i)))
+                .collect();
+            let u: Vec<[f64; 3]> = (0..xs.len())
+                .map(|i| {
+                    [
+                        hash(11 * i) - 0.5,
+                        third * (hash(13 * i) - 0.5),
+                        hash(17 * i) - 0.5,
+                    ]
+                })
+                .collect();
+            let power = |form| -> f64 {
+                (0..xs.len())
+                    .map(|i| {
+                        let gi = gradient_with(
+                            &g,
+                            &pairs[i],
+                            &xs[i],
+                            &xs,
+                            p[i],
+                            &p,
+                            false,
+                            SelfTerm::Signed,
+                            form,
+                        );
+                        -dot(&u[i], &gi)
+                    })
+                    .sum()
+            };
+            let work: f64 = (0..xs.len())
+                .map(|i| {
+                    let d = pressure_row(
+                        &g,
+                        LaplacianForm::Paper,
+                        &pairs[i],
+                        0,
+                        &xs[i],
+                        &xs,
+                        &u[i],
+                        |j| u[j],
+                        |j| Some(j as u32),
+                        |_, _| {},
+                    );
+                    p[i] * d.divergence
+                })
+                .sum();
+            let scale: f64 = (0..xs.len()).map(|i| p[i] * g.area).sum::<f64>() * g.spacing;
+            let adjoint = power(GradientForm::Adjoint);
+            assert!(
+                (adjoint - work).abs() < 1e-6 * scale,
+                "{dim:?}: -u.G {adjoint}, p D(u) {work}, scale {scale}"
+            );
+            let paper = power(GradientForm::Paper);
+            assert!(
+                (paper - work).abs() > 1e-3 * scale,
+                "{dim:?}: the paper's gradient must differ: {paper} against {work}"
+            );
         }
     }
 

@@ -109,6 +109,10 @@ pub enum GradientForm {
     /// As `Renormalized`, with M_i's eigenvalues raised to at least V before the inverse: it corrects a
     /// direction the neighbours over-count and leaves alone one they under-count (a free surface, a jet).
     RenormalizedBounded,
+    /// The whole gradient as the divergence's negative adjoint, sum_j lambda_ij (p_i + p_j) n_ij dS_ij:
+    /// pair forces equal and opposite, and pressure forces that do no work on a velocity field the
+    /// divergence calls solenoidal (exactly so with the paper's walls and no-slip divergence).
+    Adjoint,
 }
 
 /// The velocity a wall particle has in a fluid particle's divergence (eq. 6's source; docs/method.md §6).

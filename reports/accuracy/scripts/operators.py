@@ -159,17 +159,23 @@ class Operators:
             elif gradient == "adjoint":
                 # -D^T: lambda (p_i + p_j), antisymmetric pair forces
                 np.add.at(Gm, (2 * i[fi] + k, unk[i[fi]]), lamv[fi] * n[fi, k] * ds[fi])
-            elif gradient == "renormalized":
+            elif gradient in ("renormalized", "renormalized_bounded"):
                 # method.rs `gradient_with` / `renormalise`: p_i S_vec_i + V M_i^-1 sum_j lambda (p_j - p_i)
                 # n dS, M_i = sum_j R n n^T dS over all of i's pairs; the p_j part is renormalised below.
                 np.add.at(Gm, (2 * i[fi] + k, unk[i[fi]]), -lamv[fi] * n[fi, k] * ds[fi])
             elif gradient == "difference":
                 # p_i taken out of the difference: lambda (p_j - p_i) only
                 np.add.at(Gm, (2 * i[fi] + k, unk[i[fi]]), -lamv[fi] * n[fi, k] * ds[fi])
-        if gradient == "renormalized":
+        if gradient in ("renormalized", "renormalized_bounded"):
             Mi = np.zeros((len(x), 2, 2))
             np.add.at(Mi, i[fi], g.R * ds[fi, None, None] * n[fi, :, None] * n[fi, None, :])
-            for f in range(nf):
+            if gradient == "renormalized_bounded":
+                # method.rs `renormalise_bounded`: M_i's eigenvalues raised to at least V.
+                lam_m, vec_m = np.linalg.eigh(Mi[:nf])
+                inv = np.einsum("fak,fk,fbk->fab", vec_m, g.V / np.maximum(lam_m, g.V), vec_m)
+                rows = Gm.reshape(nf, 2, nu)
+                Gm = np.einsum("fab,fbu->fau", inv, rows).reshape(2 * nf, nu)
+            for f in range(nf if gradient == "renormalized" else 0):
                 m = Mi[f]
                 det = m[0, 0] * m[1, 1] - m[0, 1] ** 2
                 if det > 1e-3 * g.V * g.V:
