@@ -128,9 +128,13 @@ STILL = [
     ("still", "still_x2", "relax", "cases/still_water_x2.toml", still_sets(method_of(M3), 10.0)),
     ("still", "still_x4", "relax", "cases/still_water_x4.toml", still_sets(method_of(M3), 3.0)),
 ]
+ADJOINT = [("method", "gradient", '"adjoint"')]
 JOBS = STILL + [
     # The lever of Hypothesis 15: a close-packed start and r_e = 2.1 D, otherwise the same still water.
     (group, name + "_cp21", kind, base, sets + CP21) for group, name, kind, base, sets in STILL
+] + [
+    # Hypothesis 17: the same with the gradient as the divergence's negative adjoint.
+    (group, name + "_cp21adj", kind, base, sets + CP21 + ADJOINT) for group, name, kind, base, sets in STILL
 ] + [
     ("step", "step_d10_2e-4", "trials", M2, fixed(2e-4)),
     ("step", "step_d10_1e-4", "trials", M2, fixed(1e-4)),
@@ -427,7 +431,7 @@ def tables(runs):
            "largest speed after 0.5 s under 0.01 m/s.", "",
            "| run | D, mm | fluid | reached / asked, s | bottom pressure, off rho g h by | slope - 1 | largest speed after 0.5 s | steps, wall time | target |",
            "|---|---|---|---|---|---|---|---|---|"]
-    for name, end in [(n + k, e) for k in ("", "_cp21") for n, e in
+    for name, end in [(n + k, e) for k in ("", "_cp21", "_cp21adj") for n, e in
                       (("still_2d_d20", 10.0), ("still_2d_d10", 10.0), ("still_2d_d5", 10.0),
                        ("still_x2", 10.0), ("still_x4", 3.0))]:
         r = still_row(runs, name, end)
@@ -498,7 +502,8 @@ def main():
         order = ["space2d_d5", "still_2d_d5_cp21", "x4", "still_2d_d20", "still_2d_d10", "still_2d_d20_cp21",
                  "still_2d_d10_cp21", "still_x2_cp21", "still_x4_cp21", "space2d_d20", "space2d_d10",
                  "still_x4", "still_x2", "step_d10_1e-4", "step_d10_5e-5", "step_d10_2e-4", "step_d10_c0.2",
-                 "still_2d_d5"]
+                 "still_2d_d5", "still_2d_d5_cp21adj", "still_x2_cp21adj", "still_x4_cp21adj",
+                 "still_2d_d20_cp21adj", "still_2d_d10_cp21adj"]
         jobs.sort(key=lambda j: order.index(j[1]) if j[1] in order else len(order))
         with cf.ThreadPoolExecutor(a.jobs) as pool:
             for f in cf.as_completed([pool.submit(do_job, j, a.fvp, runs) for j in jobs]):
