@@ -540,14 +540,36 @@ pub fn gradient(
     p: &[f64],
     clamp_lambda: bool,
 ) -> [f64; 3] {
+    face_sum(g, pairs, xi, pos, clamp_lambda, |lambda, j| {
+        pi + lambda * (p[j] - pi)
+    })
+}
+
+/// lambda_ij = R / r_ij of the gradient's face pressure, clamped at 1 when `clamp_lambda` (docs/method.md §3).
+#[inline]
+fn face_weight(g: &Geometry, q: &Pair, clamp_lambda: bool) -> f64 {
+    let lambda = g.radius * q.inv_r();
+    if clamp_lambda && lambda > 1.0 {
+        1.0
+    } else {
+        lambda
+    }
+}
+
+/// sum_j face(lambda_ij, j) n_ij dS_ij: the surface integral of a face pressure, the one loop of the
+/// gradients that sum a face pressure (the paper's, [`gradient`], and the adjoint one).
+#[inline]
+fn face_sum(
+    g: &Geometry,
+    pairs: &[Pair],
+    xi: &[f64; 3],
+    pos: &[[f64; 3]],
+    clamp_lambda: bool,
+    face: impl Fn(f64, usize) -> f64,
+) -> [f64; 3] {
     let mut s = [0.0; 3];
     for q in pairs {
-        let mut lambda = g.radius * q.inv_r();
-        if clamp_lambda && lambda > 1.0 {
-            lambda = 1.0;
-        }
-        let face = pi + lambda * (p[q.j as usize] - pi);
-        let f = face * q.ds();
+        let f = face(face_weight(g, q, clamp_lambda), q.j as usize) * q.ds();
         let n = q.n(xi, pos);
         s[0] += f * n[0];
         s[1] += f * n[1];
@@ -571,11 +593,7 @@ pub fn gradient_parts(
 ) -> ([f64; 3], [f64; 3]) {
     let (mut sv, mut diff) = ([0.0; 3], [0.0; 3]);
     for q in pairs {
-        let mut lambda = g.radius * q.inv_r();
-        if clamp_lambda && lambda > 1.0 {
-            lambda = 1.0;
-        }
-        let f = lambda * (p[q.j as usize] - pi) * q.ds();
+        let f = face_weight(g, q, clamp_lambda) * (p[q.j as usize] - pi) * q.ds();
         let n = q.n(xi, pos);
         for k in 0..3 {
             sv[k] += n[k] * q.ds();
@@ -634,19 +652,9 @@ fn adjoint_gradient(
     p: &[f64],
     clamp_lambda: bool,
 ) -> [f64; 3] {
-    let mut s = [0.0; 3];
-    for q in pairs {
-        let mut lambda = g.radius * q.inv_r();
-        if clamp_lambda && lambda > 1.0 {
-            lambda = 1.0;
-        }
-        let f = lambda * (pi + p[q.j as usize]) * q.ds();
-        let n = q.n(xi, pos);
-        for k in 0..3 {
-            s[k] += f * n[k];
-        }
-    }
-    s
+    face_sum(g, pairs, xi, pos, clamp_lambda, |lambda, j| {
+        lambda * (pi + p[j])
+    })
 }
 
 /// M_i = sum_j R n_ij n_ij^T dS_ij over i's pairs.
