@@ -312,6 +312,28 @@ impl Scene {
         (lo, hi)
     }
 
+    /// Whether a point is inside the tank's walls: within their layers and more than D/2 behind an inner
+    /// face, past the centres of the walls' first row (a fluid particle there has crossed the wall).
+    pub fn in_walls(&self, x: &[f64; 3]) -> bool {
+        let (d, l) = (self.spacing, self.wall_layers as f64 * self.spacing);
+        let three = self.dim == Dimension::Three;
+        let top = if self.closed {
+            self.snapped[2] + l
+        } else {
+            self.snapped[2]
+        };
+        let axes = [0, 1, 2].into_iter().filter(|&k| k != 1 || three);
+        let within = axes.clone().all(|k| {
+            let hi = if k == 2 { top } else { self.snapped[k] + l };
+            x[k] > -l && x[k] < hi
+        });
+        let inner = axes.clone().all(|k| {
+            let open_top = k == 2 && !self.closed;
+            x[k] >= -0.5 * d && (open_top || x[k] <= self.snapped[k] + 0.5 * d)
+        });
+        within && !inner
+    }
+
     /// Whether a point is inside the tank's inner box (the space fluid may occupy).
     pub fn in_tank(&self, x: &[f64; 3]) -> bool {
         let three = self.dim == Dimension::Three;

@@ -124,6 +124,10 @@ pub struct SimulateSummary {
 pub struct SolverFigures {
     pub mean_iterations: f64,
     pub max_iterations: usize,
+    /// Unknowns held at p = 0 as bodies of water that touch no free surface (drops against a wall),
+    /// summed over the steps (docs/method.md §4).
+    #[serde(default)]
+    pub held_at_ambient: u64,
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
@@ -655,6 +659,7 @@ impl Figures<'_> {
             solver: SolverFigures {
                 mean_iterations: tally.iterations as f64 / steps.max(1) as f64,
                 max_iterations: tally.max_iterations,
+                held_at_ambient: sim.pressure.held_at_ambient,
             },
             dt: DtFigures {
                 min_s: if steps > 0 { tally.dt_min } else { 0.0 },

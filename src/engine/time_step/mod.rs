@@ -357,8 +357,10 @@ impl Simulation {
         }
     }
 
-    /// Removes fluid particles that have left the domain (splashes, docs/method.md §5), counting them; an
-    /// error once no fluid is left.
+    /// Removes fluid particles that have left the domain (splashes, docs/method.md §4) or crossed into a
+    /// tank wall, counting them; an error once no fluid is left. A particle inside a wall is covered by
+    /// wall particles alone, and with them it would make a body of water with no free surface, whose
+    /// pressure system is singular.
     fn remove_escaped(&mut self) -> Result<(), SimError> {
         let (lo, hi) = self.scene.domain(0.0);
         let p = &self.scene.particles;
@@ -366,7 +368,7 @@ impl Simulation {
             .map(|i| {
                 !p.kind[i].is_fluid() || {
                     let x = &p.pos[i];
-                    (0..3).all(|k| x[k] >= lo[k] && x[k] <= hi[k])
+                    (0..3).all(|k| x[k] >= lo[k] && x[k] <= hi[k]) && !self.scene.in_walls(x)
                 }
             })
             .collect();

@@ -26,6 +26,9 @@ pub struct PressureSolve {
     hierarchy: Option<CachedHierarchy>,
     /// Multigrid hierarchies built so far (once per `reuse_steps` steps at best).
     pub hierarchy_builds: u64,
+    /// Unknowns held at p = 0 so far as parts of bodies of water that touch no free surface
+    /// ([`closed_bodies`]), summed over the steps.
+    pub held_at_ambient: u64,
     /// Keep a copy of each step's pressure system in `last_system` (for solver benchmarks).
     pub record_system: bool,
     pub last_system: Option<PressureSystem>,
@@ -362,6 +365,9 @@ impl PressureSolve {
     /// (zero mean) and its level fixed after the solve. The test is over all fluid rows at once, so water
     /// in an open tank, which always has a free surface somewhere, is never touched; a closed tank that
     /// also holds a separate body of water with a free surface is not handled.
+    ///
+    /// In a system that has a free surface, the bodies of water that touch none (a drop held against a
+    /// wall, [`closed_bodies`]) are held at p = 0.
     pub(super) fn solve(
         &mut self,
         sys: &mut Assembled,
@@ -379,24 +385,23 @@ impl PressureSolve {
             let mb = sys.rhs.iter().sum::<f64>() / n as f64;
             sys.rhs.iter_mut().for_each(|v| *v -= mb);
         }
-        let (tol, max_iter) = (inp.solver.tolerance, inp.solver.max_iterations);
-        let stats = if inp.solver.preconditioner == PreconditionerKind::Multigrid && !near_closed {
-            self.update_hierarchy(inp);
-            let h = &self.hierarchy.as_ref().expect("made above").h;
-            solver::pcg_multigrid(
-                &self.upper,
-                h,
-                *inp.multigrid,
-                &mut self.smoother,
-                &sys.rhs,
-                &mut x,
-                tol,
-                max_iter,
-            )
+        let held = if near_closed {
+            Vec::new()
         } else {
-            let up = &self.upper;
-            solver::pcg_with(up, &Jacobi::new(&up.diag), &sys.rhs, &mut x, tol, max_iter)
+            closed_bodies(&self.upper, &sys.surface_share)
         };
+        // Each held body is its own block of the matrix: with a zero source and a doubled diagonal its
+        // solution is 0, whatever the rest.
+        for &u in &held {
+            sys.rhs[u] = 0.0;
+            self.upper.diag[u] *= 2.0;
+            x[u] = 0.0;
+        }
+        let stats = self.solve_from(sys, inp, &mut x, near_closed);
+        for &u in &held {
+            x[u] = 0.0;
+        }
+        self.held_at_ambient += held.len() as u64;
         if self.record_system {
             self.last_system = Some(PressureSystem {
                 matrix: self.upper.to_full(),
@@ -409,6 +414,34 @@ impl PressureSolve {
             gauge(&mut x, inp);
         }
         (x, stats)
+    }
+
+    /// PCG on the assembled system from `x`: multigrid-preconditioned unless the tank is closed.
+    fn solve_from(
+        &mut self,
+        sys: &Assembled,
+        inp: &SolveInputs,
+        x: &mut [f64],
+        near_closed: bool,
+    ) -> SolveStats {
+        let (tol, max_iter) = (inp.solver.tolerance, inp.solver.max_iterations);
+        if inp.solver.preconditioner == PreconditionerKind::Multigrid && !near_closed {
+            self.update_hierarchy(inp);
+            let h = &self.hierarchy.as_ref().expect("made above").h;
+            solver::pcg_multigrid(
+                &self.upper,
+                h,
+                *inp.multigrid,
+                &mut self.smoother,
+                &sys.rhs,
+                x,
+                tol,
+                max_iter,
+            )
+        } else {
+            let up = &self.upper;
+            solver::pcg_with(up, &Jacobi::new(&up.diag), &sys.rhs, x, tol, max_iter)
+        }
     }
 
     /// Keeps the pressure of the step that ends, by particle id, for the next warm start.
@@ -425,6 +458,39 @@ impl PressureSolve {
     pub fn matrix(&self) -> SymMatrix {
         self.upper.to_full()
     }
+}
+
+/// The unknowns of the bodies of water that touch no free surface in a system that has one elsewhere:
+/// the connected components of the matrix's graph none of whose rows has a free-surface share of 0.1 or
+/// more (the test the whole system gets in `solve`). In an open tank such a body is a drop against a
+/// wall whose particles over-cover it (S_i >= A), so it gets no p = 0 term, and its block of the matrix
+/// is singular; like an isolated particle it is at the ambient pressure.
+fn closed_bodies(upper: &UpperTriangle, surface_share: &[f64]) -> Vec<usize> {
+    let n = upper.n();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for i in 0..n {
+        for &j in upper.row(i).0 {
+            let (a, b) = (root(&mut parent, i), root(&mut parent, j as usize));
+            if a != b {
+                parent[a.max(b)] = a.min(b);
+            }
+        }
+    }
+    let mut open = vec![false; n];
+    for (i, &s) in surface_share.iter().enumerate() {
+        if s >= 0.1 {
+            let r = root(&mut parent, i);
+            open[r] = true;
+        }
+    }
+    (0..n).filter(|&i| !open[root(&mut parent, i)]).collect()
 }
 
 /// The gauge of a nearly closed tank, a convention (an incompressible filled tank has no pressure level

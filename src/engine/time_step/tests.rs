@@ -343,3 +343,72 @@ fn close_packed_still_water_starts_at_rest_with_full_interior_coverage() {
     }
     assert!(interior > 3, "{interior} interior particles");
 }
+
+/// Still water, D = 20 mm, water 0.2 m deep in a tank 0.4 x 0.6 m, with one fluid particle `depth` behind
+/// the right wall's inner face at z = 0.45 m, out of reach of any other fluid.
+fn still_water_with_drop_in_wall(method: &str, depth: f64) -> (Simulation, Simulation) {
+    let case = Case::parse(
+        &format!(
+            "name = \"drop\"\ndimension = 2\n[particles]\nspacing_m = 0.02\n[tank]\nlength_m = 0.4\n\
+             height_m = 0.6\n[[water]]\nx_m = [0.0, 0.4]\nz_m = [0.0, 0.2]\n[method]\n{method}\n"
+        ),
+        "test",
+    )
+    .unwrap();
+    let without = Simulation::new(case.params(), Scene::build(&case.layout()));
+    let mut scene = Scene::build(&case.layout());
+    scene
+        .particles
+        .push([scene.snapped[0] + depth, 0.0, 0.45], Kind::Fluid);
+    (Simulation::new(case.params(), scene), without)
+}
+
+#[test]
+fn a_drop_against_a_wall_with_no_free_surface_is_held_at_ambient_pressure() {
+    // 0.26 D behind the face the wall's particles cover the drop fully (S_i >= A): no p = 0 term, and
+    // with its walls it is a singular block of the matrix on its own.
+    for method in [
+        "",
+        "gradient = \"adjoint\"\nwall_pressure = \"extrapolated\"",
+    ] {
+        let (mut with, mut without) = still_water_with_drop_in_wall(method, 0.0052);
+        for _ in 0..5 {
+            with.step().unwrap();
+            without.step().unwrap();
+        }
+        assert!(
+            with.pressure.held_at_ambient > 0,
+            "{method}: the drop was not held"
+        );
+        let p = &with.scene.particles;
+        let drop = (0..p.len())
+            .find(|&i| p.kind[i].is_fluid() && p.pos[i][2] > 0.4)
+            .expect("the drop is still there");
+        assert_eq!(p.pressure[drop], 0.0);
+        // Unheld, its pressure grows fiftyfold a step (12 kPa after 5 steps); held, it falls freely but
+        // for the walls' viscous drag (2e-8 m/s).
+        let v = p.vel[drop];
+        assert!(
+            v[0].abs() < 1e-9 && (v[2] + 9.81 * 5e-4).abs() < 1e-6,
+            "{method}: {v:?}"
+        );
+        // The water's own pressures are those of the scene without the drop, to the solver's tolerance.
+        let q = &without.scene.particles;
+        let (mut worst, mut top) = (0.0f64, 0.0f64);
+        for i in (0..q.len()).filter(|&i| q.kind[i].is_fluid()) {
+            let j = (0..p.len()).find(|&j| p.id[j] == q.id[i]).unwrap();
+            worst = worst.max((p.pressure[j] - q.pressure[i]).abs());
+            top = top.max(q.pressure[i]);
+        }
+        assert!(worst < 1e-5 * top, "{method}: {worst} Pa of {top} Pa");
+    }
+}
+
+#[test]
+fn a_fluid_particle_past_a_wall_s_first_row_is_removed_as_escaped() {
+    let (mut sim, _) = still_water_with_drop_in_wall("", 0.016);
+    let fluid = sim.scene.particles.fluid_count();
+    sim.step().unwrap();
+    assert_eq!(sim.escaped, 1);
+    assert_eq!(sim.scene.particles.fluid_count(), fluid - 1);
+}
