@@ -539,6 +539,7 @@ impl Simulation {
             spacing: self.geometry.spacing,
             rho_g: self.params.fluid.rho * self.params.fluid.g,
             top: self.scene.snapped[2],
+            closed: self.scene.closed,
             step: self.steps,
         };
         let (x, stats) = self.pressure.solve(system, &inputs);

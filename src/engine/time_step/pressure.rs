@@ -276,6 +276,9 @@ pub(super) struct SolveInputs<'a> {
     /// rho g, Pa/m, and the tank's inner top, m: the gauge of a nearly closed tank.
     pub rho_g: f64,
     pub top: f64,
+    /// Whether the tank has a lid: only an open tank's bodies of water without a free surface are drops
+    /// held at p = 0 ([`closed_bodies`]).
+    pub closed: bool,
     /// The step the solve is for.
     pub step: u64,
 }
@@ -366,8 +369,9 @@ impl PressureSolve {
     /// in an open tank, which always has a free surface somewhere, is never touched; a closed tank that
     /// also holds a separate body of water with a free surface is not handled.
     ///
-    /// In a system that has a free surface, the bodies of water that touch none (a drop held against a
-    /// wall, [`closed_bodies`]) are held at p = 0.
+    /// In an open tank, the bodies of water that touch no free surface (a drop held against a wall,
+    /// [`closed_bodies`]) are held at p = 0; in a closed tank such a body may be a filled part of it, and
+    /// is left to the solve.
     pub(super) fn solve(
         &mut self,
         sys: &mut Assembled,
@@ -385,7 +389,7 @@ impl PressureSolve {
             let mb = sys.rhs.iter().sum::<f64>() / n as f64;
             sys.rhs.iter_mut().for_each(|v| *v -= mb);
         }
-        let held = if near_closed {
+        let held = if near_closed || inp.closed {
             Vec::new()
         } else {
             closed_bodies(&self.upper, &sys.surface_share)
