@@ -12,6 +12,7 @@ pub mod analysis;
 pub mod bench;
 pub mod case;
 pub mod check;
+pub mod disjoint_sets;
 pub mod engine;
 pub mod format;
 pub mod io;

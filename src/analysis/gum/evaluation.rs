@@ -9,6 +9,7 @@ use super::{
 use crate::analysis::expr::Expr;
 use crate::analysis::stats::t_quantile;
 use crate::analysis::AnalysisError;
+use crate::disjoint_sets::DisjointSets;
 
 impl Budget {
     /// Evaluates the model at the estimates and fills in the sensitivity coefficients of inputs whose
@@ -171,28 +172,20 @@ impl Budget {
     /// groups of one, which gives eq. (G.2b) unchanged.
     fn dof_groups(&self, cu: &[f64], r: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
         let n = cu.len();
-        let mut group: Vec<usize> = (0..n).collect();
-        fn root(g: &mut [usize], mut i: usize) -> usize {
-            while g[i] != i {
-                g[i] = g[g[i]];
-                i = g[i];
-            }
-            i
-        }
+        let mut group = DisjointSets::new(n);
         for (i, row) in r.iter().enumerate() {
             for (j, &rij) in row.iter().enumerate().skip(i + 1) {
                 if rij != 0.0 {
-                    let (a, b) = (root(&mut group, i), root(&mut group, j));
-                    group[a.max(b)] = a.min(b);
+                    group.join(i, j);
                 }
             }
         }
         let mut variance = vec![0.0; n];
         let mut dof = vec![f64::NAN; n];
         for i in 0..n {
-            let g = root(&mut group, i);
+            let g = group.root(i);
             for j in 0..n {
-                if root(&mut group, j) == g {
+                if group.root(j) == g {
                     variance[g] += r[i][j] * cu[i] * cu[j];
                 }
             }
@@ -200,7 +193,7 @@ impl Budget {
             dof[g] = if dof[g].is_nan() { nu } else { dof[g].min(nu) };
         }
         (0..n)
-            .filter(|&i| root(&mut group, i) == i)
+            .filter(|&i| group.root(i) == i)
             .map(|g| (variance[g].max(0.0).sqrt(), dof[g]))
             .unzip()
     }

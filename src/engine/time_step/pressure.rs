@@ -5,6 +5,7 @@
 
 use super::pairs::RowPairs;
 use super::NONE;
+use crate::disjoint_sets::DisjointSets;
 use crate::engine::method::{self, Geometry};
 use crate::engine::model::{Method, PreconditionerKind, Solver, WallDivergence, WallPressure};
 use crate::engine::scene::{Kind, Particles};
@@ -471,30 +472,19 @@ impl PressureSolve {
 /// is singular; like an isolated particle it is at the ambient pressure.
 fn closed_bodies(upper: &UpperTriangle, surface_share: &[f64]) -> Vec<usize> {
     let n = upper.n();
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn root(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
+    let mut sets = DisjointSets::new(n);
     for i in 0..n {
         for &j in upper.row(i).0 {
-            let (a, b) = (root(&mut parent, i), root(&mut parent, j as usize));
-            if a != b {
-                parent[a.max(b)] = a.min(b);
-            }
+            sets.join(i, j as usize);
         }
     }
     let mut open = vec![false; n];
     for (i, &s) in surface_share.iter().enumerate() {
         if s >= 0.1 {
-            let r = root(&mut parent, i);
-            open[r] = true;
+            open[sets.root(i)] = true;
         }
     }
-    (0..n).filter(|&i| !open[root(&mut parent, i)]).collect()
+    (0..n).filter(|&i| !open[sets.root(i)]).collect()
 }
 
 /// The gauge of a nearly closed tank, a convention (an incompressible filled tank has no pressure level
