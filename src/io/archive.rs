@@ -241,7 +241,8 @@ impl ArchiveWriter {
 
     /// [`ArchiveWriter::write_step`] with the state a resumed run needs beyond the moving particles
     /// (`/Step#N/restart`, [`write_restart_state`]): every particle's pressure and its warm-start memory
-    /// `previous_pressure` (by particle id).
+    /// `previous_pressure` (by particle id), and the run's counts so far.
+    #[allow(clippy::too_many_arguments)]
     pub fn write_checkpoint(
         &mut self,
         time: f64,
@@ -250,8 +251,9 @@ impl ArchiveWriter {
         p: &Particles,
         moving: impl Fn(Kind) -> bool,
         previous_pressure: &[f64],
+        counts: RunCounts,
     ) -> Result<usize, ArchiveError> {
-        self.write_step_with(time, step, dt, p, moving, Some(previous_pressure))
+        self.write_step_with(time, step, dt, p, moving, Some((previous_pressure, counts)))
     }
 
     fn write_step_with(
@@ -261,7 +263,7 @@ impl ArchiveWriter {
         dt: f64,
         p: &Particles,
         moving: impl Fn(Kind) -> bool,
-        previous_pressure: Option<&[f64]>,
+        restart: Option<(&[f64], RunCounts)>,
     ) -> Result<usize, ArchiveError> {
         let sel: Vec<usize> = (0..p.len()).filter(|&i| moving(p.kind[i])).collect();
         let name = format!("Step#{}", self.steps);
@@ -282,8 +284,8 @@ impl ArchiveWriter {
             g.new_attr::<f64>().create("dt")?.write_scalar(&dt)?;
             write_particles(&g, p, &sel, true)?;
             crate::io::views::write_views(&g, &format!("/{name}"), sel.len(), true)?;
-            if let Some(prev) = previous_pressure {
-                write_restart_state(&g, p, prev)?;
+            if let Some((prev, counts)) = restart {
+                write_restart_state(&g, p, prev, counts)?;
             }
             if self.file.link_exists(&name) {
                 self.file.unlink(&name)?;
@@ -380,15 +382,36 @@ fn write_particles(
     str_attr(&ds, "meaning", "0 fluid, 1 wall, 2 gate, 3 obstacle")
 }
 
+/// What a run has counted up to a snapshot, kept with it so that a run resumed from there counts on
+/// from the same figures (simulate.json's `escaped` and `solver.held_at_ambient`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RunCounts {
+    /// Fluid particles removed as escaped.
+    pub escaped: u64,
+    /// Unknowns held at p = 0, summed over the steps.
+    pub held_at_ambient: u64,
+}
+
 /// `restart/id`, `restart/pressure`, `restart/previous_pressure` in a step group: for every particle of
 /// the scene (walls too, whose pressure `/static` does not hold), in ascending id, its pressure and the
-/// pressure of the step before, which the next step's warm start extrapolates from. In a subgroup, which
-/// H5Part readers skip.
-fn write_restart_state(g: &hdf5::Group, p: &Particles, previous: &[f64]) -> hdf5::Result<()> {
+/// pressure of the step before, which the next step's warm start extrapolates from; the run's counts as
+/// the group's attributes `escaped` and `held_at_ambient`. In a subgroup, which H5Part readers skip.
+fn write_restart_state(
+    g: &hdf5::Group,
+    p: &Particles,
+    previous: &[f64],
+    counts: RunCounts,
+) -> hdf5::Result<()> {
     let mut order: Vec<usize> = (0..p.len()).collect();
     order.sort_unstable_by_key(|&i| p.id[i]);
     let chunk = order.len().clamp(1, CHUNK);
     let r = g.create_group("restart")?;
+    for (name, v) in [
+        ("escaped", counts.escaped),
+        ("held_at_ambient", counts.held_at_ambient),
+    ] {
+        r.new_attr::<u64>().create(name)?.write_scalar(&v)?;
+    }
     let ids: Vec<i64> = order.iter().map(|&i| i64::from(p.id[i])).collect();
     chunked_dataset(&r, "id", "1", &ids, chunk)?;
     let pr: Vec<f64> = order.iter().map(|&i| p.pressure[i]).collect();
@@ -410,6 +433,8 @@ pub struct RestartState {
     pub pressure: Vec<f64>,
     /// Each one's pressure of the step before, Pa (NaN where none).
     pub previous_pressure: Vec<f64>,
+    /// The run's counts at the snapshot; None in archives written before they were kept.
+    pub counts: Option<RunCounts>,
 }
 
 impl RestartState {
@@ -463,10 +488,19 @@ pub fn read_restart_state(path: &Path, step: usize) -> Result<Option<RestartStat
         }
         ids.push(v);
     }
+    let count = |name: &str| g.attr(name).ok().map(|a| a.read_scalar::<u64>());
+    let counts = match (count("escaped"), count("held_at_ambient")) {
+        (Some(e), Some(h)) => Some(RunCounts {
+            escaped: e.map_err(|e| col.bad(format!("/{gname}@escaped: {e}")))?,
+            held_at_ambient: h.map_err(|e| col.bad(format!("/{gname}@held_at_ambient: {e}")))?,
+        }),
+        _ => None,
+    };
     Ok(Some(RestartState {
         id: ids,
         pressure,
         previous_pressure,
+        counts,
     }))
 }
 
@@ -993,6 +1027,37 @@ mod tests {
         s.flush().unwrap();
         w.write_step(rows as f64 * 1e-3, rows as u64, 1e-3, &p, moving)
             .unwrap();
+    }
+
+    #[test]
+    fn a_checkpoint_keeps_the_run_s_counts_for_a_resumed_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r.h5");
+        let mut p = Particles::default();
+        p.push([0.0, 0.0, -0.01], Kind::Wall);
+        p.push([0.0, 0.0, 0.01], Kind::Fluid);
+        p.pressure = vec![12.5, 3.0];
+        let mut w =
+            ArchiveWriter::create(&path, "fvp-run", 2, "name = \"t\"", &Provenance::default())
+                .unwrap();
+        w.write_static(&p, false).unwrap();
+        let moving = |k: Kind| k == Kind::Fluid;
+        w.write_step(0.0, 0, 0.0, &p, moving).unwrap();
+        let counts = RunCounts {
+            escaped: 3,
+            held_at_ambient: 21_840,
+        };
+        w.write_checkpoint(0.01, 10, 1e-3, &p, moving, &[11.0, 2.5], counts)
+            .unwrap();
+        drop(w);
+        // The first snapshot has no restart state; the checkpoint has it, counts and all.
+        assert_eq!(read_restart_state(&path, 0).unwrap(), None);
+        let s = read_restart_state(&path, 1).unwrap().unwrap();
+        assert_eq!(s.counts, Some(counts));
+        assert_eq!(
+            (s.pressure, s.previous_pressure),
+            (vec![12.5, 3.0], vec![11.0, 2.5])
+        );
     }
 
     #[test]

@@ -9,7 +9,7 @@ mod files;
 use crate::case::{Case, RunError};
 use crate::engine::scene::{Kind, Particles, Scene};
 use crate::engine::time_step::{Simulation, StepReport};
-use crate::io::archive::{ArchiveError, Provenance};
+use crate::io::archive::{ArchiveError, Provenance, RunCounts};
 use crate::io::lock::{LockError, RunLock};
 use crate::probes::{Probe, ProbeSet};
 use crate::stages::relax::{ParticleCounts, RunFigures, TimeSplit};
@@ -459,6 +459,10 @@ fn resume(case: &Case, opts: &SimulateOptions) -> Result<Run, SimulateError> {
     sim.steps = restart.step;
     if let Some(s) = state {
         sim.set_previous_pressure(s.previous_by_id());
+        if let Some(c) = s.counts {
+            sim.escaped = c.escaped as usize;
+            sim.pressure.held_at_ambient = c.held_at_ambient;
+        }
     }
     let next = restart.index + 1;
     let mut tally = Tally::new(probes.len());
@@ -468,6 +472,14 @@ fn resume(case: &Case, opts: &SimulateOptions) -> Result<Run, SimulateError> {
     tally.history = restart.probe_rows;
     let layout = format!("resumed from {} at t = {:.5} s", h5.display(), restart.time);
     Ok(assemble(sim, probes, files, tally, next, layout))
+}
+
+/// The counts a snapshot keeps for a run resumed from it.
+fn run_counts(sim: &Simulation) -> RunCounts {
+    RunCounts {
+        escaped: sim.escaped as u64,
+        held_at_ambient: sim.pressure.held_at_ambient,
+    }
 }
 
 /// How the time loop ended.
@@ -504,8 +516,9 @@ fn run_steps(
         run.files.record(&rep, &values)?;
         if rep.time >= run.next_snapshot as f64 * interval - 1e-9 {
             let (p, prev) = (&run.sim.scene.particles, run.sim.previous_pressure());
+            let counts = run_counts(&run.sim);
             run.files
-                .checkpoint(Some((rep.time, rep.step, rep.dt, p, prev)))?;
+                .checkpoint(Some((rep.time, rep.step, rep.dt, p, prev, counts)))?;
             run.next_snapshot += 1;
             // The next step starts as a run resumed from this snapshot does, so that one equals this.
             run.sim.start_afresh();
@@ -543,6 +556,7 @@ fn finish(
         case.time.dt_s,
         &sim.scene.particles,
         sim.previous_pressure(),
+        run_counts(sim),
     ));
     if let Err(e) = run.files.checkpoint(last) {
         return Err(abandon(run, opts, e));

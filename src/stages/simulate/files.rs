@@ -13,7 +13,7 @@
 use super::SimulateError;
 use crate::engine::scene::{Kind, Particles};
 use crate::engine::time_step::StepReport;
-use crate::io::archive::{create_probe_series, ArchiveWriter, Provenance, StepInfo};
+use crate::io::archive::{create_probe_series, ArchiveWriter, Provenance, RunCounts, StepInfo};
 use crate::io::backup::{self, Recovery, Writing};
 use crate::io::hdf::{io_error, ArchiveError};
 use crate::io::series::{AppendableSeries, SeriesOptions};
@@ -60,8 +60,8 @@ pub struct RunFiles {
     pub last_snapshot_step: u64,
 }
 
-/// A snapshot to write: time, step, dt, the particles and the warm-start pressures.
-pub type Snapshot<'a> = (f64, u64, f64, &'a Particles, &'a [f64]);
+/// A snapshot to write: time, step, dt, the particles, the warm-start pressures and the run's counts.
+pub type Snapshot<'a> = (f64, u64, f64, &'a Particles, &'a [f64], RunCounts);
 
 /// One copy of the archive and the series open in it.
 struct ArchiveCopy {
@@ -154,9 +154,9 @@ impl ArchiveCopy {
             s.flush()?;
         }
         self.diag.flush()?;
-        if let Some((time, step, dt, p, previous)) = snapshot {
+        if let Some((time, step, dt, p, previous, counts)) = snapshot {
             self.w
-                .write_checkpoint(time, step, dt, p, moving, previous)?;
+                .write_checkpoint(time, step, dt, p, moving, previous, counts)?;
         }
         Ok(writing.done()?)
     }
@@ -392,7 +392,7 @@ impl RunFiles {
     /// snapshot after them, to run.h5 and then to its backup; refused with [`SimulateError::DiskFull`]
     /// when the disk has not room for both.
     pub fn checkpoint(&mut self, snapshot: Option<Snapshot>) -> Result<(), SimulateError> {
-        let snapshot_bytes = snapshot.map_or(0, |(.., p, _)| {
+        let snapshot_bytes = snapshot.map_or(0, |(.., p, _, _)| {
             let n = (0..p.len()).filter(|&i| moving(p.kind[i])).count() as u64;
             // x, y, z, 3 velocities, pressure, id (8 bytes each), kind (4), the restart state of every
             // particle (id, pressure, previous pressure: 24) and the group's metadata.
