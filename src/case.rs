@@ -615,9 +615,11 @@ impl Case {
             .iter()
             .map(|b| [b.x_m, b.y_m.unwrap_or([0.0, depth]), b.z_m])
             .collect();
+        let d = self.particles.spacing_m;
         crate::probes::Walls::new(
             self.dimension,
-            self.particles.spacing_m,
+            d,
+            crate::engine::model::lattice_period(self.dimension, self.particles.lattice, d),
             [self.tank.length_m, depth, self.tank.height_m],
             self.tank.closed,
             &boxes,

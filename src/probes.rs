@@ -415,17 +415,18 @@ pub struct Walls {
 impl Walls {
     /// The faces of a tank with inner box `tank` (length, width, height, m; the width is unused in 2D),
     /// a lid when `closed`, and the obstacle boxes `obstacles` ([min, max] along x, y, z, m), on a
-    /// lattice of spacing `spacing` that snaps every extent L to round(L / D) D (docs/method.md §5).
+    /// lattice of spacing `spacing` and periods `period` (`model::lattice_period`) that snaps every
+    /// extent L along axis k to round(L / P_k) P_k, as the scene does (docs/method.md §5).
     pub fn new(
         dim: Dimension,
         spacing: f64,
+        period: [f64; 3],
         tank: [f64; 3],
         closed: bool,
         obstacles: &[[[f64; 2]; 3]],
     ) -> Walls {
-        let d = spacing;
-        let snap = |x: f64| (x / d).round() * d;
-        let tank_snapped = tank.map(|l| snap(l).max(d));
+        let snap_on = |k: usize, x: f64| (x / period[k]).round() * period[k];
+        let tank_snapped = [0, 1, 2].map(|k| snap_on(k, tank[k]).max(period[k]));
         let three = dim == Dimension::Three;
         let axes: Vec<usize> = if three { vec![0, 1, 2] } else { vec![0, 2] };
         let axis_name = ["x", "y", "z"];
@@ -472,14 +473,14 @@ impl Walls {
             let lo = [b[0][0], if three { b[1][0] } else { 0.0 }, b[2][0]];
             let hi = [b[0][1], if three { b[1][1] } else { tank[1] }, b[2][1]];
             let lo_s = [
-                snap(lo[0]),
-                if three { snap(lo[1]) } else { 0.0 },
-                snap(lo[2]),
+                snap_on(0, lo[0]),
+                if three { snap_on(1, lo[1]) } else { 0.0 },
+                snap_on(2, lo[2]),
             ];
             let hi_s = [
-                snap(hi[0]),
-                if three { snap(hi[1]) } else { tank[1] },
-                snap(hi[2]),
+                snap_on(0, hi[0]),
+                if three { snap_on(1, hi[1]) } else { tank[1] },
+                snap_on(2, hi[2]),
             ];
             solids.push((lo, hi));
             solids_snapped.push((lo_s, hi_s));
@@ -1701,7 +1702,17 @@ mod tests {
         )
         .unwrap();
         let (snapped, _) = case.probes_snapped();
-        let mut p = Scene::build(&case.layout()).particles;
+        let scene = Scene::build(&case.layout());
+        // Each sensor sits on its face as the close-packed lattice snaps it (0.4 m -> 19 rows of
+        // 1.0746 D), not as the cubic one would (20 D).
+        assert!(
+            (scene.snapped[0] - 0.40834).abs() < 1e-4,
+            "{:?}",
+            scene.snapped
+        );
+        assert_eq!(snapped[0].position()[0], scene.snapped[0]);
+        assert_eq!(snapped[1].position()[2], 0.0);
+        let mut p = scene.particles;
         // A linear field on the walls (the fluid's pressures must not be read).
         let field = |x: [f64; 3]| 1000.0 + 3000.0 * x[0] - 5000.0 * x[2];
         set_wall_field(&mut p, field);
@@ -2386,7 +2397,7 @@ mod tests {
 
     /// The walls of a 1.0 x 0.5 x 0.6 m tank at D = 20 mm.
     fn tank_walls(dim: Dimension) -> Walls {
-        Walls::new(dim, 0.02, [1.0, 0.5, 0.6], false, &[])
+        Walls::new(dim, 0.02, [0.02; 3], [1.0, 0.5, 0.6], false, &[])
     }
 
     /// A sensor on the right wall, a gauge and a tracker, all valid.

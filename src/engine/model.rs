@@ -327,6 +327,21 @@ pub fn close_packed_steps(dim: Dimension) -> [f64; 3] {
     }
 }
 
+/// The period of `lattice` along each axis for spacing `d`, m: a scene snaps every extent to a whole
+/// number of it (`Scene::period`), and so must whatever is placed on its faces. D on the cubic lattice; on
+/// the close-packed one a row's spacing along x and the row distance along z (2D), a step of the fcc
+/// grid (3D).
+pub fn lattice_period(dim: Dimension, lattice: Lattice, d: f64) -> [f64; 3] {
+    match (lattice, dim) {
+        (Lattice::Cubic, _) => [d; 3],
+        (Lattice::ClosePacked, Dimension::Three) => close_packed_steps(dim).map(|v| v * d),
+        (Lattice::ClosePacked, Dimension::Two) => {
+            let st = close_packed_steps(dim).map(|v| v * d);
+            [2.0 * st[0], d, st[2]]
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -223,8 +223,7 @@ impl Scene {
         let d = layout.spacing;
         let three = layout.dim == Dimension::Three;
         let st = crate::engine::model::close_packed_steps(layout.dim).map(|v| v * d);
-        // Periods: two x steps make a row's spacing in 2D; a step of the fcc grid in 3D.
-        let period = if three { st } else { [2.0 * st[0], d, st[2]] };
+        let period = crate::engine::model::lattice_period(layout.dim, Lattice::ClosePacked, d);
         let snap = |k: usize, v: f64| (v / period[k]).round() * period[k];
         let len = |k: usize, v: f64| snap(k, v).max(period[k]);
         let [length, depth, height] = layout.tank;
