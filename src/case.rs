@@ -618,7 +618,6 @@ impl Case {
         let d = self.particles.spacing_m;
         crate::probes::Walls::new(
             self.dimension,
-            d,
             crate::engine::model::lattice_period(self.dimension, self.particles.lattice, d),
             [self.tank.length_m, depth, self.tank.height_m],
             self.tank.closed,

@@ -401,7 +401,6 @@ enum Miss {
 #[derive(Debug, Clone)]
 pub struct Walls {
     pub dim: Dimension,
-    pub spacing: f64,
     pub given: Vec<Face>,
     pub snapped: Vec<Face>,
     /// The tank's inner box (length, width, height, m; the width is unused in 2D): as given, snapped.
@@ -415,11 +414,10 @@ pub struct Walls {
 impl Walls {
     /// The faces of a tank with inner box `tank` (length, width, height, m; the width is unused in 2D),
     /// a lid when `closed`, and the obstacle boxes `obstacles` ([min, max] along x, y, z, m), on a
-    /// lattice of spacing `spacing` and periods `period` (`model::lattice_period`) that snaps every
-    /// extent L along axis k to round(L / P_k) P_k, as the scene does (docs/method.md §5).
+    /// lattice of periods `period` (`model::lattice_period`) that snaps every extent L along axis k to
+    /// round(L / P_k) P_k, as the scene does (docs/method.md §5).
     pub fn new(
         dim: Dimension,
-        spacing: f64,
         period: [f64; 3],
         tank: [f64; 3],
         closed: bool,
@@ -472,16 +470,17 @@ impl Walls {
         for (k, b) in obstacles.iter().enumerate() {
             let lo = [b[0][0], if three { b[1][0] } else { 0.0 }, b[2][0]];
             let hi = [b[0][1], if three { b[1][1] } else { tank[1] }, b[2][1]];
-            let lo_s = [
-                snap_on(0, lo[0]),
-                if three { snap_on(1, lo[1]) } else { 0.0 },
-                snap_on(2, lo[2]),
-            ];
-            let hi_s = [
-                snap_on(0, hi[0]),
-                if three { snap_on(1, hi[1]) } else { tank[1] },
-                snap_on(2, hi[2]),
-            ];
+            // In 2D the y extent is the model's depth, which does not snap.
+            let snap_corner = |c: [f64; 3]| {
+                [0, 1, 2].map(|k| {
+                    if k == 1 && !three {
+                        c[k]
+                    } else {
+                        snap_on(k, c[k])
+                    }
+                })
+            };
+            let (lo_s, hi_s) = (snap_corner(lo), snap_corner(hi));
             solids.push((lo, hi));
             solids_snapped.push((lo_s, hi_s));
             for &a in &axes {
@@ -519,7 +518,6 @@ impl Walls {
         }
         Walls {
             dim,
-            spacing,
             given,
             snapped,
             tank,
@@ -2397,7 +2395,7 @@ mod tests {
 
     /// The walls of a 1.0 x 0.5 x 0.6 m tank at D = 20 mm.
     fn tank_walls(dim: Dimension) -> Walls {
-        Walls::new(dim, 0.02, [0.02; 3], [1.0, 0.5, 0.6], false, &[])
+        Walls::new(dim, [0.02; 3], [1.0, 0.5, 0.6], false, &[])
     }
 
     /// A sensor on the right wall, a gauge and a tracker, all valid.
