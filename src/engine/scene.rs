@@ -211,7 +211,7 @@ impl Scene {
             wall_layers: layout.wall_layers,
             closed: layout.closed,
             lattice: Lattice::Cubic,
-            period: [d; 3],
+            period: crate::engine::model::lattice_period(layout.dim, Lattice::Cubic, d),
         }
     }
 
