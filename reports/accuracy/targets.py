@@ -155,7 +155,7 @@ JOBS = STILL + [
     ("x4", "x4", "x4", M3, []),
 ]
 X4_PAPER = [("method", "wall_pressure", '"paper"'), ("method", "gradient", '"paper"'),
-            ("method", "clip_negative_pressure", "true")] + fixed(1e-4)
+            ("method", "wall_divergence", '"no_slip"'), ("method", "clip_negative_pressure", "true")] + fixed(1e-4)
 # The bird's-eye views: the run of the surge, the impact, the run-up and its fall.
 X4_VIEWS = [("validation", "snapshot_times_s", "[0.2, 0.4, 0.5, 0.7, 1.0]")]
 X4_KEPT = (0.4, 0.5, 0.7)
