@@ -5,9 +5,9 @@
 
 use crate::check::{Checker, Violation};
 use crate::engine::model::{
-    AngleFunction, Block, ClipScope, Dimension, Fluid, GatePlane, GradientForm, LaplacianForm,
-    Lattice, Layout, Lift, Method, PreconditionerKind, SelfTerm, Solver, TimeStep, ViscosityScheme,
-    WallDivergence, WallPressure,
+    AngleFunction, Block, ClipScope, ClipSolve, Dimension, Fluid, GatePlane, GradientForm,
+    LaplacianForm, Lattice, Layout, Lift, Method, PreconditionerKind, SelfTerm, Solver, TimeStep,
+    ViscosityScheme, WallDivergence, WallPressure,
 };
 use crate::engine::time_step::{Params, SimError};
 use serde::{Deserialize, Serialize};
@@ -388,6 +388,9 @@ pub struct MethodOptions {
     /// `free_surface_and_walls`.
     #[serde(default, skip_serializing_if = "ClipScope::is_everywhere")]
     pub clip_scope: ClipScope,
+    /// When the clipping applies: `after` the solve, or inside it as an `active_set`.
+    #[serde(default, skip_serializing_if = "ClipSolve::is_after")]
+    pub clip_solve: ClipSolve,
     /// Collision step below `collision_distance_over_spacing` D with restitution `collision_restitution`.
     #[serde(default)]
     pub collision: bool,
@@ -428,6 +431,7 @@ impl Default for MethodOptions {
             density_correction: 0.0,
             clip_negative_pressure: false,
             clip_scope: ClipScope::Everywhere,
+            clip_solve: ClipSolve::After,
             collision: false,
             collision_distance_over_spacing: default_collision_distance(),
             collision_restitution: default_restitution(),
@@ -697,6 +701,7 @@ impl Case {
                 density_correction: m.density_correction,
                 clip_negative_pressure: m.clip_negative_pressure,
                 clip_scope: m.clip_scope,
+                clip_solve: m.clip_solve,
                 collision: m.collision,
                 collision_distance_over_spacing: m.collision_distance_over_spacing,
                 collision_restitution: m.collision_restitution,
@@ -1051,6 +1056,12 @@ impl Case {
         }
         let m = &self.method;
         c.in_range("method.density_correction", m.density_correction, 0.0, 10.0)?;
+        c.ensure(
+            m.clip_solve.is_after() || m.clip_negative_pressure,
+            "method.clip_solve",
+            "\"active_set\"",
+            "clips only with method.clip_negative_pressure = true; set it, or drop clip_solve",
+        )?;
         c.in_range(
             "method.collision_distance_over_spacing",
             m.collision_distance_over_spacing,

@@ -778,16 +778,21 @@ pub fn kept_pressure(
     fluid: bool,
     coverage: f64,
 ) -> f64 {
-    let here = clip
-        && match scope {
-            ClipScope::Everywhere => true,
-            ClipScope::FreeSurface => fluid && coverage < g.area,
-            ClipScope::FreeSurfaceAndWalls => !fluid || coverage < g.area,
-        };
-    if here {
+    if clips(g, clip, scope, fluid, coverage) {
         p.max(0.0)
     } else {
         p
+    }
+}
+
+/// Whether `clip_negative_pressure` applies to an unknown (fluid or wall, `coverage` its S_i) under
+/// `scope` ([`kept_pressure`]; the rows the active set of `clip_solve` may hold at 0).
+#[inline]
+pub fn clips(g: &Geometry, clip: bool, scope: ClipScope, fluid: bool, coverage: f64) -> bool {
+    clip && match scope {
+        ClipScope::Everywhere => true,
+        ClipScope::FreeSurface => fluid && coverage < g.area,
+        ClipScope::FreeSurfaceAndWalls => !fluid || coverage < g.area,
     }
 }
 

@@ -152,6 +152,26 @@ impl ClipScope {
     }
 }
 
+/// When `clip_negative_pressure` clips (docs/method.md §6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClipSolve {
+    /// After the solve: each negative pressure is set to 0, its neighbours keep the values solved
+    /// with it.
+    #[default]
+    After,
+    /// Inside the solve, an active set: the rows solved negative are held at p = 0 and the rest solved
+    /// again, until none is negative, so that p >= 0 everywhere and eq. 6 holds wherever p > 0.
+    ActiveSet,
+}
+
+impl ClipSolve {
+    /// Whether this is the default (so that the case summaries of default runs do not change).
+    pub fn is_after(&self) -> bool {
+        *self == ClipSolve::After
+    }
+}
+
 /// How the viscous term of eq. 5 is integrated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -242,6 +262,8 @@ pub struct Method {
     pub clip_negative_pressure: bool,
     /// Where the clipping applies.
     pub clip_scope: ClipScope,
+    /// When the clipping applies: after the solve or inside it.
+    pub clip_solve: ClipSolve,
     /// Collision step below `collision_distance_over_spacing` D with restitution `collision_restitution`.
     pub collision: bool,
     pub collision_distance_over_spacing: f64,

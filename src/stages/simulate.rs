@@ -128,6 +128,16 @@ pub struct SolverFigures {
     /// summed over the steps (docs/method.md §4).
     #[serde(default)]
     pub held_at_ambient: u64,
+    /// With `clip_solve = "active_set"`: unknowns held at p = 0 and the solves that added, summed over
+    /// the steps (a resumed run counts from its resumption).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub held_negative: u64,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub active_set_solves: u64,
+}
+
+fn is_zero(v: &u64) -> bool {
+    *v == 0
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
@@ -674,6 +684,8 @@ impl Figures<'_> {
                 mean_iterations: tally.iterations as f64 / steps.max(1) as f64,
                 max_iterations: tally.max_iterations,
                 held_at_ambient: sim.pressure.held_at_ambient,
+                held_negative: sim.pressure.held_negative,
+                active_set_solves: sim.pressure.active_set_solves,
             },
             dt: DtFigures {
                 min_s: if steps > 0 { tally.dt_min } else { 0.0 },

@@ -18,7 +18,7 @@ pub use pressure::{PressureSolve, PressureSystem};
 
 use crate::engine::method::{self, Geometry};
 use crate::engine::model::{
-    Fluid, GradientForm, Method, SelfTerm, Solver, TimeStep, ViscosityScheme,
+    ClipSolve, Fluid, GradientForm, Method, SelfTerm, Solver, TimeStep, ViscosityScheme,
 };
 use crate::engine::neighbours::NeighbourSearch;
 use crate::engine::scene::{Kind, Scene};
@@ -531,6 +531,20 @@ impl Simulation {
             rows: unknown_rows,
             particle_of_row: &self.search.lists.rows,
         };
+        let (clip, scope) = (
+            self.params.method.clip_negative_pressure,
+            self.params.method.clip_scope,
+        );
+        // docs/method.md §6, `clip_solve = "active_set"`: the rows the solve may hold at p = 0.
+        let clampable: Option<Vec<bool>> = (self.params.method.clip_solve == ClipSolve::ActiveSet)
+            .then(|| {
+                (0..unknowns.len())
+                    .map(|u| {
+                        let fluid = p.kind[unknowns.particle(u)].is_fluid();
+                        method::clips(&self.geometry, clip, scope, fluid, system.coverage[u])
+                    })
+                    .collect()
+            });
         let inputs = SolveInputs {
             unknowns,
             particles: p,
@@ -541,6 +555,7 @@ impl Simulation {
             top: self.scene.snapped[2],
             closed: self.scene.closed,
             step: self.steps,
+            clampable: clampable.as_deref(),
         };
         let (x, stats) = self.pressure.solve(system, &inputs);
         self.converged("pressure", &stats)?;
@@ -556,10 +571,6 @@ impl Simulation {
             self.diagnostics
                 .note_pressure(&x, unknowns, p, system, area);
         }
-        let (clip, scope) = (
-            self.params.method.clip_negative_pressure,
-            self.params.method.clip_scope,
-        );
         let mut pressure = vec![0.0; p.len()];
         for (u, &xu) in x.iter().enumerate() {
             let i = unknowns.particle(u);

@@ -30,6 +30,10 @@ pub struct PressureSolve {
     /// Unknowns held at p = 0 so far as parts of bodies of water that touch no free surface
     /// ([`closed_bodies`]), summed over the steps.
     pub held_at_ambient: u64,
+    /// Unknowns held at p = 0 by the active set of `clip_solve = "active_set"`, and the solves it
+    /// added, summed over the steps.
+    pub held_negative: u64,
+    pub active_set_solves: u64,
     /// Keep a copy of each step's pressure system in `last_system` (for solver benchmarks).
     pub record_system: bool,
     pub last_system: Option<PressureSystem>,
@@ -282,6 +286,8 @@ pub(super) struct SolveInputs<'a> {
     pub closed: bool,
     /// The step the solve is for.
     pub step: u64,
+    /// With `clip_solve = "active_set"`, the unknowns the clipping applies to (docs/method.md §6).
+    pub clampable: Option<&'a [bool]>,
 }
 
 impl PressureSolve {
@@ -402,7 +408,10 @@ impl PressureSolve {
             self.upper.diag[u] *= 2.0;
             x[u] = 0.0;
         }
-        let stats = self.solve_from(sys, inp, &mut x, near_closed);
+        let mut stats = self.solve_from(sys, inp, &mut x, near_closed);
+        if let Some(clampable) = inp.clampable {
+            stats = self.hold_negative_at_zero(sys, inp, &mut x, near_closed, clampable, stats);
+        }
         for &u in &held {
             x[u] = 0.0;
         }
@@ -419,6 +428,56 @@ impl PressureSolve {
             gauge(&mut x, inp);
         }
         (x, stats)
+    }
+
+    /// The active set of `clip_solve = "active_set"` (docs/method.md §6): the clampable rows solved
+    /// negative are held at p = 0 and the rest solved again, until no clampable row is negative, so that
+    /// p >= 0 and eq. 6 holds wherever p > 0 (the clamping inside the iteration of IISPH, Ihmsen et al.
+    /// 2014, here around an exact solve). A held row keeps its couplings but gets a zero source and a
+    /// diagonal 1e6 times its own, so its p is 0 to about 1e-6 of its neighbours' and they see it as
+    /// the free surface's p = 0; the set only grows, so the loop ends. The CG iterations add up.
+    fn hold_negative_at_zero(
+        &mut self,
+        sys: &mut Assembled,
+        inp: &SolveInputs,
+        x: &mut [f64],
+        near_closed: bool,
+        clampable: &[bool],
+        first: SolveStats,
+    ) -> SolveStats {
+        const HOLD: f64 = 1e6;
+        let mut stats = first;
+        let mut held: Vec<usize> = Vec::new();
+        let mut is_held = vec![false; x.len()];
+        let mut rounds = 0;
+        loop {
+            let fresh: Vec<usize> = (0..x.len())
+                .filter(|&u| clampable[u] && !is_held[u] && x[u] < 0.0)
+                .collect();
+            if fresh.is_empty() || !stats.converged {
+                break;
+            }
+            for &u in &fresh {
+                is_held[u] = true;
+                self.upper.diag[u] *= HOLD;
+                sys.rhs[u] = 0.0;
+                x[u] = 0.0;
+            }
+            held.extend(fresh);
+            rounds += 1;
+            let again = self.solve_from(sys, inp, x, near_closed);
+            stats = SolveStats {
+                iterations: stats.iterations + again.iterations,
+                ..again
+            };
+        }
+        for &u in &held {
+            self.upper.diag[u] /= HOLD;
+            x[u] = 0.0;
+        }
+        self.held_negative += held.len() as u64;
+        self.active_set_solves += rounds;
+        stats
     }
 
     /// PCG on the assembled system from `x`: multigrid-preconditioned unless the tank is closed.

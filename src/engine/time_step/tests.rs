@@ -412,3 +412,66 @@ fn a_fluid_particle_past_a_wall_s_first_row_is_removed_as_escaped() {
     assert_eq!(sim.escaped, 1);
     assert_eq!(sim.scene.particles.fluid_count(), fluid - 1);
 }
+
+/// One step of 2D water spreading apart (u = k (x - x_c), w = -k z, a divergence-free stretch pulling
+/// the middle into tension), the pressure system recorded; the scene's unknowns' kept pressures.
+fn stretched_water(clip_solve: &str) -> (Simulation, PressureSystem, Vec<f64>) {
+    let case = Case::parse(
+        &format!(
+            "name = \"stretch\"\ndimension = 2\n[particles]\nspacing_m = 0.02\n[tank]\nlength_m = 0.6\n\
+             height_m = 0.6\n[[water]]\nx_m = [0.1, 0.5]\nz_m = [0.0, 0.2]\n[method]\n\
+             clip_negative_pressure = true\n{clip_solve}\n"
+        ),
+        "test",
+    )
+    .unwrap();
+    let mut scene = Scene::build(&case.layout());
+    let p = &mut scene.particles;
+    for i in (0..p.len()).filter(|&i| p.kind[i].is_fluid()) {
+        let [x, _, z] = p.pos[i];
+        p.vel[i] = [2.0 * (x - 0.3), 0.0, -2.0 * z];
+    }
+    let mut sim = Simulation::new(case.params(), scene);
+    sim.pressure.record_system = true;
+    sim.step().unwrap();
+    let sys = sim.pressure.last_system.take().expect("recorded");
+    let mut x = vec![0.0; sys.rhs.len()];
+    for (i, &u) in sim.unknown_map().iter().enumerate() {
+        if u != NONE {
+            x[u as usize] = sim.scene.particles.pressure[i];
+        }
+    }
+    (sim, sys, x)
+}
+
+#[test]
+fn the_active_set_keeps_eq_6_wherever_the_pressure_is_positive() {
+    // Clipped after the solve, a row next to a clipped one keeps the value solved with its neighbour's
+    // negative pressure: eq. 6 no longer holds there. Held at 0 inside the solve, every row with p > 0
+    // satisfies it, with its held neighbours at the free surface's p = 0.
+    let row_error = |sys: &PressureSystem, x: &[f64]| {
+        let mut ax = vec![0.0; x.len()];
+        sys.matrix.mul(x, &mut ax);
+        let scale = sys.rhs.iter().map(|b| b.abs()).fold(0.0, f64::max);
+        (0..x.len())
+            .filter(|&u| x[u] > 0.0)
+            .map(|u| (ax[u] - sys.rhs[u]).abs() / scale)
+            .fold(0.0, f64::max)
+    };
+    let (after, sys_a, xa) = stretched_water("");
+    let (held, sys_h, xh) = stretched_water("clip_solve = \"active_set\"");
+    assert!(xa.iter().chain(&xh).all(|&v| v >= 0.0));
+    assert_eq!(after.pressure.held_negative, 0);
+    assert!(
+        held.pressure.held_negative > 10 && held.pressure.active_set_solves >= 1,
+        "{} held in {} extra solves",
+        held.pressure.held_negative,
+        held.pressure.active_set_solves
+    );
+    let (ea, eh) = (row_error(&sys_a, &xa), row_error(&sys_h, &xh));
+    assert!(
+        ea > 1e-2,
+        "clipped after the solve: eq. 6 off by {ea} of the source"
+    );
+    assert!(eh < 1e-6, "active set: eq. 6 off by {eh} of the source");
+}
