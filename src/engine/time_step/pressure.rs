@@ -447,23 +447,21 @@ impl PressureSolve {
     ) -> SolveStats {
         const HOLD: f64 = 1e6;
         let mut stats = first;
-        let mut held: Vec<usize> = Vec::new();
-        let mut is_held = vec![false; x.len()];
+        let mut held = vec![false; x.len()];
         let mut rounds = 0;
         loop {
             let fresh: Vec<usize> = (0..x.len())
-                .filter(|&u| clampable[u] && !is_held[u] && x[u] < 0.0)
+                .filter(|&u| clampable[u] && !held[u] && x[u] < 0.0)
                 .collect();
             if fresh.is_empty() || !stats.converged {
                 break;
             }
             for &u in &fresh {
-                is_held[u] = true;
+                held[u] = true;
                 self.upper.diag[u] *= HOLD;
                 sys.rhs[u] = 0.0;
                 x[u] = 0.0;
             }
-            held.extend(fresh);
             rounds += 1;
             let again = self.solve_from(sys, inp, x, near_closed);
             stats = SolveStats {
@@ -471,11 +469,13 @@ impl PressureSolve {
                 ..again
             };
         }
-        for &u in &held {
+        let mut count = 0;
+        for u in (0..x.len()).filter(|&u| held[u]) {
             self.upper.diag[u] /= HOLD;
             x[u] = 0.0;
+            count += 1;
         }
-        self.held_negative += held.len() as u64;
+        self.held_negative += count;
         self.active_set_solves += rounds;
         stats
     }
