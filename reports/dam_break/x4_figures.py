@@ -29,6 +29,14 @@ def runs_of(d):
     return [t for t in trials if (t / "simulate.json").exists()] or [d]
 
 
+def labelled_dirs(usage):
+    """The command line's LABEL=DIR pairs, or the usage and exit when there are none or one is malformed."""
+    groups = [a.split("=", 1) for a in sys.argv[1:]]
+    if not groups or any(len(g) != 2 for g in groups):
+        sys.exit(usage)
+    return groups
+
+
 def figures(run):
     sim = json.loads((run / "simulate.json").read_text())
     probes = json.loads((run / "analysis.json").read_text())["probes"]
@@ -54,9 +62,7 @@ def interval(values):
 
 
 def main():
-    groups = [a.split("=", 1) for a in sys.argv[1:]]
-    if not groups or any(len(g) != 2 for g in groups):
-        sys.exit(__doc__)
+    groups = labelled_dirs(__doc__)
     table = {label: [figures(r) for r in runs_of(d)] for label, d in groups}
     keys = list(next(iter(table.values()))[0])
     first = {k: interval([f[k] for f in table[groups[0][0]]])[0] for k in keys}

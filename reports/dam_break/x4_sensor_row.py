@@ -16,6 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "accuracy" / "scripts"))
 from acc import mean_hw  # noqa: E402  (the reports' one Student-t interval)
+from x4_figures import labelled_dirs  # noqa: E402  (the X4 scripts' one command line)
 
 HEIGHTS = ["40", "80"]
 YS = ["y075", "y112", "", "y188", "y225"]
@@ -28,9 +29,7 @@ def name(h, y):
 
 
 def main():
-    groups = [a.split("=", 1) for a in sys.argv[1:]]
-    if not groups or any(len(g) != 2 for g in groups):
-        sys.exit(__doc__)
+    groups = labelled_dirs(__doc__)
     print("| run | sensor height | filtered peak 0.4-0.7 s at y = 75 / 112.5 / 150 / 187.5 / 225 mm (kPa) "
           "| at (s) | five-sensor mean (kPa) | filtered mean 0.5-0.75 s, five sensors (kPa) | five-sensor mean (kPa) |")
     print("|---|---|---|---|---|---|---|")

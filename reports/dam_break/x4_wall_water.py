@@ -17,6 +17,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from x4_figures import labelled_dirs  # noqa: E402  (the X4 scripts' one command line)
+
 WALL_X = 1.62
 DEPTH_Y = 0.30
 D = 0.01905
@@ -38,9 +40,7 @@ def snapshots(path):
 
 
 def main():
-    groups = [a.split("=", 1) for a in sys.argv[1:]]
-    if not groups or any(len(g) != 2 for g in groups):
-        sys.exit(__doc__)
+    groups = labelled_dirs(__doc__)
     depth, field = [], []
     for label, d in groups:
         snaps = list(snapshots(Path(d) / "run.h5"))
