@@ -43,7 +43,7 @@ def run_logged(cmd, log, env=None):
 # "fvp-paper": the case with the method options of the 2D cases (docs/method.md section 6) taken out of its
 # [method] table and its dam break's time policy out of [time], i.e. the paper's method and fixed 1e-4 s step
 # with the case's clipping, otherwise unchanged.
-OPTIONS = ("wall_pressure", "gradient", "wall_divergence")
+OPTIONS = ("wall_pressure", "gradient", "wall_divergence", "divergence")
 TIME_KEYS = ("policy", "courant", "dt_s", "dt_min_s", "dt_max_s")
 
 

@@ -5,9 +5,9 @@
 
 use crate::check::{Checker, Violation};
 use crate::engine::model::{
-    AngleFunction, Block, ClipScope, ClipSolve, Dimension, Fluid, GatePlane, GradientForm,
-    LaplacianForm, Lattice, Layout, Lift, Method, PreconditionerKind, SelfTerm, Solver, TimeStep,
-    ViscosityScheme, WallDivergence, WallPressure,
+    AngleFunction, Block, ClipScope, ClipSolve, Dimension, DivergenceForm, Fluid, GatePlane,
+    GradientForm, LaplacianForm, Lattice, Layout, Lift, Method, PreconditionerKind, SelfTerm,
+    Solver, TimeStep, ViscosityScheme, WallDivergence, WallPressure,
 };
 use crate::engine::time_step::{Params, SimError};
 use serde::{Deserialize, Serialize};
@@ -414,6 +414,9 @@ pub struct MethodOptions {
     /// The velocity of the tank's walls and the gate in a fluid particle's divergence.
     #[serde(default)]
     pub wall_divergence: WallDivergence,
+    /// The form of a fluid row's divergence.
+    #[serde(default)]
+    pub divergence: DivergenceForm,
 }
 fn default_collision_distance() -> f64 {
     0.5
@@ -440,6 +443,7 @@ impl Default for MethodOptions {
             gradient_self_term: SelfTerm::Signed,
             gradient: GradientForm::Paper,
             wall_divergence: WallDivergence::NoSlip,
+            divergence: DivergenceForm::Paper,
         }
     }
 }
@@ -710,6 +714,7 @@ impl Case {
                 gradient_self_term: m.gradient_self_term,
                 gradient: m.gradient,
                 wall_divergence: m.wall_divergence,
+                divergence: m.divergence,
             },
             Solver {
                 tolerance: s.tolerance,

@@ -700,6 +700,52 @@ pub fn renormalise_bounded(
     }
 }
 
+/// The divergence in its renormalised form (docs/method.md §6, `divergence = "renormalized_bounded"`):
+/// the trace of V M_i^-1 T_i with T_i = sum_j R (dS_ij / r_ij) n_ij (u_j - u_i)^T, M_i's eigenvalues
+/// raised to at least V as in [`renormalise_bounded`]. With M_i = V I (the lattice) it is the paper's
+/// sum; on any layout it gives V tr(A) for u = A x wherever no direction is under-covered.
+pub fn renormalised_divergence(
+    g: &Geometry,
+    pairs: &[Pair],
+    xi: &[f64; 3],
+    pos: &[[f64; 3]],
+    ui: &[f64; 3],
+    u: impl Fn(usize) -> [f64; 3],
+) -> f64 {
+    let (mut m, mut t) = ([[0.0; 3]; 3], [[0.0; 3]; 3]);
+    for q in pairs {
+        let (n, uj) = (q.n(xi, pos), u(q.j as usize));
+        let w = g.radius * q.ds();
+        for a in 0..3 {
+            for b in 0..3 {
+                m[a][b] += w * n[a] * n[b];
+                t[a][b] += w * q.inv_r() * n[a] * (uj[b] - ui[b]);
+            }
+        }
+    }
+    // sum_k (V / max(lambda_k, V)) v_k^T T v_k over M's eigenpairs: the trace of the bounded V M^-1 T.
+    let v = g.volume;
+    if g.is_3d() {
+        let e = nalgebra::Matrix3::from_fn(|a, b| m[a][b]).symmetric_eigen();
+        let t = nalgebra::Matrix3::from_fn(|a, b| t[a][b]);
+        (0..3)
+            .map(|k| {
+                let ek = e.eigenvectors.column(k);
+                ek.dot(&(t * ek)) * v / e.eigenvalues[k].max(v)
+            })
+            .sum()
+    } else {
+        let e = nalgebra::Matrix2::new(m[0][0], m[0][2], m[2][0], m[2][2]).symmetric_eigen();
+        let t = nalgebra::Matrix2::new(t[0][0], t[0][2], t[2][0], t[2][2]);
+        (0..2)
+            .map(|k| {
+                let ek = e.eigenvectors.column(k);
+                ek.dot(&(t * ek)) * v / e.eigenvalues[k].max(v)
+            })
+            .sum()
+    }
+}
+
 /// sum_k u_k (u_k . d) V / max(lambda_k, V) over the eigenpairs (lambda_k, u_k) of the symmetric m: one
 /// code for the 2D block and the 3D moment.
 fn bounded_solve<D>(
@@ -1196,6 +1242,43 @@ mod tests {
                     "{dim:?}: {a:?} {b:?}"
                 );
             }
+        }
+    }
+
+    /// The renormalised divergence reads tr(A) for u = A x on a crowded layout, where the paper's reads a
+    /// traceless shear as a divergence of the order of its rate; on the lattice both agree.
+    #[test]
+    fn renormalised_divergence_is_exact_for_a_linear_velocity_on_a_crowded_layout() {
+        for dim in [Dimension::Three, Dimension::Two] {
+            let g = Geometry::new(dim, 0.02, 3.1, AngleFunction::Arcsin);
+            let third = if dim == Dimension::Three { 1.0 } else { 0.0 };
+            // Traceless: a shear and a plane strain, 1 /s each; in 3D a y part too.
+            let a = [
+                [1.0, 0.5 * third, 2.0],
+                [0.3 * third, -0.4 * third, 0.7 * third],
+                [3.0, -0.6 * third, -1.0 + 0.4 * third],
+            ];
+            let field = |xs: &[[f64; 3]]| -> Vec<[f64; 3]> {
+                xs.iter()
+                    .map(|x| [0, 1, 2].map(|r| (0..3).map(|c| a[r][c] * (x[c] - xs[0][c])).sum()))
+                    .collect()
+            };
+            let div = |xs: &[[f64; 3]], pairs: &[Pair]| {
+                let u = field(xs);
+                let renorm = renormalised_divergence(&g, pairs, &xs[0], xs, &u[0], |j| u[j]);
+                (divergence(&g, pairs, xs, &u) / g.volume, renorm / g.volume)
+            };
+            // Every neighbour drawn 10 % towards i along x: M_xx > V.
+            let (xs, pairs) = displaced_lattice_pairs(&g, |o| -0.1 * o[0] * g.spacing);
+            let (paper, renorm) = div(&xs, &pairs);
+            assert!(
+                paper.abs() > 0.05,
+                "{dim:?}: the layout must matter ({paper})"
+            );
+            assert!(renorm.abs() < 1e-5, "{dim:?}: renormalised {renorm}");
+            let (xl, pl) = lattice_pairs(&g);
+            let (paper, renorm) = div(&xl, &pl);
+            assert!((paper - renorm).abs() < 1e-6, "{dim:?}: {paper} {renorm}");
         }
     }
 

@@ -115,6 +115,20 @@ pub enum GradientForm {
     Adjoint,
 }
 
+/// The divergence of a fluid row's source (eq. 6's right-hand side; docs/method.md §6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DivergenceForm {
+    /// As eq. 6: exact for a linear velocity only where M_i = V I (the lattice), so on a disordered
+    /// layout a shear flow reads as a divergence of the order of its shear rate, whatever dt.
+    #[default]
+    Paper,
+    /// The trace of V M_i^-1 sum_j R (dS_ij / r_ij) n_ij (u_j - u_i)^T with M_i's eigenvalues raised to at
+    /// least V, the gradient's `RenormalizedBounded` applied to the velocity gradient: exact for a linear
+    /// velocity wherever no direction is under-covered.
+    RenormalizedBounded,
+}
+
 /// The velocity a wall particle has in a fluid particle's divergence (eq. 6's source; docs/method.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -278,6 +292,8 @@ pub struct Method {
     pub gradient: GradientForm,
     /// The velocity of the tank's walls and the gate in a fluid particle's divergence.
     pub wall_divergence: WallDivergence,
+    /// The form of a fluid row's divergence.
+    pub divergence: DivergenceForm,
 }
 
 /// The pressure solve's limits and preconditioner.

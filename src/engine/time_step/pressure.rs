@@ -7,7 +7,9 @@ use super::pairs::RowPairs;
 use super::NONE;
 use crate::disjoint_sets::DisjointSets;
 use crate::engine::method::{self, Geometry};
-use crate::engine::model::{Method, PreconditionerKind, Solver, WallDivergence, WallPressure};
+use crate::engine::model::{
+    DivergenceForm, Method, PreconditionerKind, Solver, WallDivergence, WallPressure,
+};
 use crate::engine::scene::{Kind, Particles};
 use crate::engine::solver::multigrid::{Hierarchy, MultigridOptions};
 use crate::engine::solver::upper::{RowEntries, UpperTriangle};
@@ -208,7 +210,7 @@ impl RowInputs<'_> {
         } else {
             self.pairs.fixed_count(r)
         };
-        method::pressure_row(
+        let mut sums = method::pressure_row(
             self.g,
             self.method.laplacian,
             self.pairs.all(r),
@@ -216,10 +218,17 @@ impl RowInputs<'_> {
             &self.pos[i],
             self.pos,
             &self.vstar[i],
-            u,
+            &u,
             |j| Some(self.unknown_of[j]).filter(|&u| u != NONE),
             entry,
-        )
+        );
+        if self.kind[i].is_fluid() && self.method.divergence == DivergenceForm::RenormalizedBounded
+        {
+            let (xi, ui) = (&self.pos[i], &self.vstar[i]);
+            sums.divergence =
+                method::renormalised_divergence(self.g, self.pairs.all(r), xi, self.pos, ui, u);
+        }
+        sums
     }
 
     /// u_j in fluid particle i's divergence with free-slip walls (docs/method.md §6): a tank wall
