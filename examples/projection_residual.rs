@@ -14,6 +14,8 @@
 //! no cubic lattice (the `wall_surface` estimator reads the cubic lattice's cells, so it finds nothing
 //! on close-packed walls);
 //! OUT_DIR/diagnostics.csv: time, dt, kinetic energy, max speed, the divergence columns, pressure range;
+//! OUT_DIR/wall_fluid.csv: for each wall sensor, the mean pressure of the fluid within 1.5 D of its
+//! centre as solved (signed, before any clipping) and as kept, and how many particles that is;
 //! OUT_DIR/summary.txt: the end (time reached, or the error).
 
 use fvp::case::Case;
@@ -86,6 +88,23 @@ fn run() -> anyhow::Result<()> {
         .collect();
     let row_names: Vec<String> = rows.iter().map(|(n, _)| format!("row_{n}_Pa")).collect();
     writeln!(pf, "time_s,{},{}", names.join(","), row_names.join(","))?;
+    // Beside each wall sensor: the fluid within 1.5 D of its centre, its mean pressure as solved (signed)
+    // and as kept (clipped where the case clips), every step.
+    let centres: Vec<(String, [f64; 3])> = probes
+        .iter()
+        .filter_map(|pr| match pr {
+            Probe::Pressure(s) if s.estimator == fvp::probes::PressureEstimator::WallSurface => {
+                Some((s.name.clone(), pr.position()))
+            }
+            _ => None,
+        })
+        .collect();
+    let mut wf = std::io::BufWriter::new(std::fs::File::create(out.join("wall_fluid.csv"))?);
+    let cols: Vec<String> = centres
+        .iter()
+        .map(|(n, _)| format!("signed_{n}_Pa,kept_{n}_Pa,count_{n}"))
+        .collect();
+    writeln!(wf, "time_s,dt_s,{}", cols.join(","))?;
     let mut df = std::io::BufWriter::new(std::fs::File::create(out.join("diagnostics.csv"))?);
     writeln!(
         df,
@@ -135,7 +154,25 @@ fn run() -> anyhow::Result<()> {
             )?;
             next_fit += 0.05;
         }
-        let d = sim.diagnostics;
+        let d = &sim.diagnostics;
+        let p = &sim.scene.particles;
+        let near: Vec<String> = centres
+            .iter()
+            .map(|(_, c)| {
+                let (mut signed, mut kept, mut n) = (0.0, 0.0, 0usize);
+                for i in 0..p.len() {
+                    let r2: f64 = (0..3).map(|k| (p.pos[i][k] - c[k]).powi(2)).sum();
+                    if p.kind[i].is_fluid() && r2 <= (1.5 * sim.geometry.spacing).powi(2) {
+                        signed += d.signed.get(i).copied().unwrap_or(0.0);
+                        kept += p.pressure[i];
+                        n += 1;
+                    }
+                }
+                let m = n.max(1) as f64;
+                format!("{:.6e},{:.6e},{n}", signed / m, kept / m)
+            })
+            .collect();
+        writeln!(wf, "{:.7},{:.3e},{}", rep.time, rep.dt, near.join(","))?;
         writeln!(
             df,
             "{:.7},{:.3e},{:.6e},{:.5},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{:.4e},{},{:.4},{:.4},{},{:.3}",
@@ -159,6 +196,7 @@ fn run() -> anyhow::Result<()> {
         )?;
     }
     hf.flush()?;
+    wf.flush()?;
     pf.flush()?;
     df.flush()?;
     std::fs::write(

@@ -9,7 +9,7 @@ use crate::engine::scene::Particles;
 /// The RMS over rows of the divergence per unit volume, D_i(u) / V in 1/s, of the predicted velocity v*
 /// and of the corrected v^{n+1}, on the step's pairs and positions, for three classes of rows: fluid with
 /// coverage S_i >= 0.95 A (interior), the other fluid rows (free surface), active walls.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct ProjectionDiagnostics {
     pub predicted: [f64; 3],
     pub corrected: [f64; 3],
@@ -21,6 +21,8 @@ pub struct ProjectionDiagnostics {
     pub min_at: [f64; 3],
     pub min_is_fluid: bool,
     pub min_coverage: f64,
+    /// Every particle's pressure as solved, before clipping (0 where not an unknown), Pa.
+    pub signed: Vec<f64>,
 }
 
 impl ProjectionDiagnostics {
@@ -37,6 +39,11 @@ impl ProjectionDiagnostics {
         self.pressure_range = x
             .iter()
             .fold([f64::MAX, f64::MIN], |a, &v| [a[0].min(v), a[1].max(v)]);
+        self.signed.clear();
+        self.signed.resize(p.len(), 0.0);
+        for (u, &xu) in x.iter().enumerate() {
+            self.signed[unknowns.particle(u)] = xu;
+        }
         if let Some((u, _)) = x.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)) {
             let i = unknowns.particle(u);
             self.min_at = p.pos[i];
@@ -60,8 +67,7 @@ impl Simulation {
             self.row_inputs(1.0, unknown_rows, vel),
         );
         let kind = &self.scene.particles.kind;
-        let mut d = self.diagnostics;
-        (d.predicted, d.corrected, d.rows) = ([0.0; 3], [0.0; 3], [0; 3]);
+        let (mut predicted, mut corrected, mut rows) = ([0.0; 3], [0.0; 3], [0usize; 3]);
         for me in 0..unknown_rows.len() {
             let (dp, s) = before.divergence(me);
             let class = if !kind[before.unknowns.particle(me)].is_fluid() {
@@ -69,15 +75,16 @@ impl Simulation {
             } else {
                 usize::from(s < 0.95 * self.geometry.area)
             };
-            d.predicted[class] += dp * dp;
-            d.corrected[class] += after.divergence(me).0.powi(2);
-            d.rows[class] += 1;
+            predicted[class] += dp * dp;
+            corrected[class] += after.divergence(me).0.powi(2);
+            rows[class] += 1;
         }
         for c in 0..3 {
-            let n = d.rows[c].max(1) as f64;
-            d.predicted[c] = (d.predicted[c] / n).sqrt();
-            d.corrected[c] = (d.corrected[c] / n).sqrt();
+            let n = rows[c].max(1) as f64;
+            predicted[c] = (predicted[c] / n).sqrt();
+            corrected[c] = (corrected[c] / n).sqrt();
         }
-        self.diagnostics = d;
+        let d = &mut self.diagnostics;
+        (d.predicted, d.corrected, d.rows) = (predicted, corrected, rows);
     }
 }
