@@ -352,8 +352,8 @@ def step_table(runs):
     return lines, changes
 
 
-def d5_targets(runs):
-    t = trials(runs, "space2d_d5")
+def d5_targets(runs, name="space2d_d5"):
+    t = trials(runs, name)
     rows, ok = [], []
     for label, metric, lim, unit in (("filtered peak", "peak_error_rel", 0.25, "%"),
                                      ("time average", "time_average_rel", 0.15, "%"),
