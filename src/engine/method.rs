@@ -723,27 +723,38 @@ pub fn renormalised_divergence(
             }
         }
     }
-    // sum_k (V / max(lambda_k, V)) v_k^T T v_k over M's eigenpairs: the trace of the bounded V M^-1 T.
     let v = g.volume;
     if g.is_3d() {
-        let e = nalgebra::Matrix3::from_fn(|a, b| m[a][b]).symmetric_eigen();
-        let t = nalgebra::Matrix3::from_fn(|a, b| t[a][b]);
-        (0..3)
-            .map(|k| {
-                let ek = e.eigenvectors.column(k);
-                ek.dot(&(t * ek)) * v / e.eigenvalues[k].max(v)
-            })
-            .sum()
+        bounded_trace(
+            nalgebra::Matrix3::from_fn(|a, b| m[a][b]),
+            nalgebra::Matrix3::from_fn(|a, b| t[a][b]),
+            v,
+        )
     } else {
-        let e = nalgebra::Matrix2::new(m[0][0], m[0][2], m[2][0], m[2][2]).symmetric_eigen();
-        let t = nalgebra::Matrix2::new(t[0][0], t[0][2], t[2][0], t[2][2]);
-        (0..2)
-            .map(|k| {
-                let ek = e.eigenvectors.column(k);
-                ek.dot(&(t * ek)) * v / e.eigenvalues[k].max(v)
-            })
-            .sum()
+        bounded_trace(
+            nalgebra::Matrix2::new(m[0][0], m[0][2], m[2][0], m[2][2]),
+            nalgebra::Matrix2::new(t[0][0], t[0][2], t[2][0], t[2][2]),
+            v,
+        )
     }
+}
+
+/// sum_k (V / max(lambda_k, V)) u_k^T t u_k over the eigenpairs (lambda_k, u_k) of the symmetric m: the
+/// trace of the bounded V m^-1 t, one code for the 2D block and the 3D moment (as [`bounded_solve`]).
+fn bounded_trace<D>(m: nalgebra::OMatrix<f64, D, D>, t: nalgebra::OMatrix<f64, D, D>, v: f64) -> f64
+where
+    D: nalgebra::DimSub<nalgebra::U1>,
+    nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<D, D>
+        + nalgebra::allocator::Allocator<D>
+        + nalgebra::allocator::Allocator<nalgebra::DimDiff<D, nalgebra::U1>>,
+{
+    let e = m.symmetric_eigen();
+    (0..e.eigenvalues.len())
+        .map(|k| {
+            let u = e.eigenvectors.column(k);
+            u.dot(&(&t * u)) * v / e.eigenvalues[k].max(v)
+        })
+        .sum()
 }
 
 /// sum_k u_k (u_k . d) V / max(lambda_k, V) over the eigenpairs (lambda_k, u_k) of the symmetric m: one
