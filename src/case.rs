@@ -6,8 +6,8 @@
 use crate::check::{Checker, Violation};
 use crate::engine::model::{
     AngleFunction, Block, ClipScope, ClipSolve, Dimension, DivergenceForm, Fluid, GatePlane,
-    GradientForm, LaplacianForm, Lattice, Layout, Lift, Method, PreconditionerKind, SelfTerm,
-    Solver, TimeStep, ViscosityScheme, WallDivergence, WallPressure,
+    GradientForm, LaplacianForm, Lattice, Layout, Lift, Method, PreconditionerKind, PressureSource,
+    SelfTerm, Solver, TimeStep, ViscosityScheme, WallDivergence, WallPressure,
 };
 use crate::engine::time_step::{Params, SimError};
 use serde::{Deserialize, Serialize};
@@ -417,6 +417,9 @@ pub struct MethodOptions {
     /// The form of a fluid row's divergence.
     #[serde(default)]
     pub divergence: DivergenceForm,
+    /// The source of the kept pressure: eq. 6's divergence, or the part of it the gradient reaches.
+    #[serde(default)]
+    pub pressure_source: PressureSource,
 }
 fn default_collision_distance() -> f64 {
     0.5
@@ -444,6 +447,7 @@ impl Default for MethodOptions {
             gradient: GradientForm::Paper,
             wall_divergence: WallDivergence::NoSlip,
             divergence: DivergenceForm::Paper,
+            pressure_source: PressureSource::Divergence,
         }
     }
 }
@@ -715,6 +719,7 @@ impl Case {
                 gradient: m.gradient,
                 wall_divergence: m.wall_divergence,
                 divergence: m.divergence,
+                pressure_source: m.pressure_source,
             },
             Solver {
                 tolerance: s.tolerance,

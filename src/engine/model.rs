@@ -129,6 +129,19 @@ pub enum DivergenceForm {
     RenormalizedBounded,
 }
 
+/// The source of the pressure the step keeps (eq. 6's right-hand side; docs/method.md §6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PressureSource {
+    /// As eq. 6: -L(p) = -(rho/dt) D(v*).
+    #[default]
+    Divergence,
+    /// The part of it the gradient reaches: eq. 6 is solved, then solved again with the divergence
+    /// that its pressure's gradient removes, -L(p') = -(rho/dt) D(dt/(rho V) G(p)), and p' is kept. What
+    /// D G cannot remove (its near-null space, the particles' passing noise) gives no pressure.
+    Reachable,
+}
+
 /// The velocity a wall particle has in a fluid particle's divergence (eq. 6's source; docs/method.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -294,6 +307,8 @@ pub struct Method {
     pub wall_divergence: WallDivergence,
     /// The form of a fluid row's divergence.
     pub divergence: DivergenceForm,
+    /// The source of the kept pressure.
+    pub pressure_source: PressureSource,
 }
 
 /// The pressure solve's limits and preconditioner.

@@ -18,7 +18,8 @@ pub use pressure::{PressureSolve, PressureSystem};
 
 use crate::engine::method::{self, Geometry};
 use crate::engine::model::{
-    ClipSolve, Fluid, GradientForm, Method, SelfTerm, Solver, TimeStep, ViscosityScheme,
+    ClipSolve, Fluid, GradientForm, Method, PressureSource, SelfTerm, Solver, TimeStep,
+    ViscosityScheme,
 };
 use crate::engine::neighbours::NeighbourSearch;
 use crate::engine::scene::{Kind, Scene};
@@ -295,7 +296,12 @@ impl Simulation {
         let (vstar, viscosity_iterations) = self.predict(dt, scheme)?;
         let mut system = self.assemble_pressure(dt, &unknown_rows, &vstar);
         clock.lap(&mut self.times.assembly);
-        let (pressure, stats) = self.solve_pressure(&mut system, &unknown_rows)?;
+        let (mut solved, mut stats) = self.solve_pressure(&mut system, &unknown_rows, None)?;
+        if self.params.method.pressure_source == PressureSource::Reachable {
+            (solved, stats) =
+                self.reachable_pressure(dt, &unknown_rows, &mut system, solved, stats)?;
+        }
+        let pressure = self.kept_pressure(&solved, &system, &unknown_rows);
         clock.lap(&mut self.times.solve);
 
         let predicted = self.diagnose.then(|| vstar.clone());
@@ -519,12 +525,77 @@ impl Simulation {
         }
     }
 
-    /// Solves the pressure system (eq. 6, docs/method.md §4); the pressure of every particle (0 where not an unknown, clipped at 0
-    /// with `clip_negative_pressure`, docs/method.md §6) and the solve's figures.
+    /// `pressure_source = "reachable"` (docs/method.md §6): the pressure whose source is the part of the
+    /// step's source that the solved pressure's gradient reaches, -L(p') = -(rho/dt) D(dt/(rho V) G(p)),
+    /// the divergence the first projection removes; solved from p.
+    fn reachable_pressure(
+        &mut self,
+        dt: f64,
+        unknown_rows: &[u32],
+        system: &mut Assembled,
+        solved: Vec<f64>,
+        first: SolveStats,
+    ) -> Result<(Vec<f64>, SolveStats), SimError> {
+        let signed = self.particle_pressure(&solved, unknown_rows);
+        let reached = self.pressure_change(dt, &signed);
+        let inputs = self.row_inputs(dt, unknown_rows, &reached);
+        let rhs: Vec<f64> = (0..unknown_rows.len())
+            .into_par_iter()
+            .map(|me| inputs.source(me))
+            .collect();
+        system.rhs = rhs;
+        let (x, again) = self.solve_pressure(system, unknown_rows, Some(&solved))?;
+        Ok((
+            x,
+            SolveStats {
+                iterations: first.iterations + again.iterations,
+                ..again
+            },
+        ))
+    }
+
+    /// Every particle's pressure from the solve's unknowns, unclipped (0 where not an unknown).
+    fn particle_pressure(&self, x: &[f64], unknown_rows: &[u32]) -> Vec<f64> {
+        let unknowns = Unknowns {
+            rows: unknown_rows,
+            particle_of_row: &self.search.lists.rows,
+        };
+        let mut pressure = vec![0.0; self.scene.particles.len()];
+        for (u, &xu) in x.iter().enumerate() {
+            pressure[unknowns.particle(u)] = xu;
+        }
+        pressure
+    }
+
+    /// The pressure of every particle as the step keeps it (0 where not an unknown, clipped at 0 with
+    /// `clip_negative_pressure`, docs/method.md §6).
+    fn kept_pressure(&self, x: &[f64], system: &Assembled, unknown_rows: &[u32]) -> Vec<f64> {
+        let p = &self.scene.particles;
+        let unknowns = Unknowns {
+            rows: unknown_rows,
+            particle_of_row: &self.search.lists.rows,
+        };
+        let (clip, scope) = (
+            self.params.method.clip_negative_pressure,
+            self.params.method.clip_scope,
+        );
+        let mut pressure = vec![0.0; p.len()];
+        for (u, &xu) in x.iter().enumerate() {
+            let i = unknowns.particle(u);
+            let fluid = p.kind[i].is_fluid();
+            pressure[i] =
+                method::kept_pressure(&self.geometry, xu, clip, scope, fluid, system.coverage[u]);
+        }
+        pressure
+    }
+
+    /// Solves the pressure system (eq. 6, docs/method.md §4) from the warm start or `guess`; the
+    /// pressure of each unknown as solved and the solve's figures.
     fn solve_pressure(
         &mut self,
         system: &mut Assembled,
         unknown_rows: &[u32],
+        guess: Option<&[f64]>,
     ) -> Result<(Vec<f64>, SolveStats), SimError> {
         let p = &self.scene.particles;
         let unknowns = Unknowns {
@@ -556,6 +627,7 @@ impl Simulation {
             closed: self.scene.closed,
             step: self.steps,
             clampable: clampable.as_deref(),
+            guess,
         };
         let (x, stats) = self.pressure.solve(system, &inputs);
         self.converged("pressure", &stats)?;
@@ -571,24 +643,12 @@ impl Simulation {
             self.diagnostics
                 .note_pressure(&x, unknowns, p, system, area);
         }
-        let mut pressure = vec![0.0; p.len()];
-        for (u, &xu) in x.iter().enumerate() {
-            let i = unknowns.particle(u);
-            let fluid = p.kind[i].is_fluid();
-            pressure[i] =
-                method::kept_pressure(&self.geometry, xu, clip, scope, fluid, system.coverage[u]);
-        }
-        Ok((pressure, stats))
+        Ok((x, stats))
     }
 
-    /// Corrector: v^{n+1} = v* - dt / (rho V) G(p) for fluid (eq. 6's gradient, docs/method.md §3), then the collision
-    /// remedy; an error, before anything is written back, if a speed is above the limit or not finite.
-    fn correct(
-        &self,
-        dt: f64,
-        mut vel: Vec<[f64; 3]>,
-        pressure: &[f64],
-    ) -> Result<Vec<[f64; 3]>, SimError> {
+    /// dt / (rho V) G(p) of every fluid particle (eq. 6's gradient, docs/method.md §3; 0 for the rest):
+    /// what the corrector takes from v*.
+    fn pressure_change(&self, dt: f64, pressure: &[f64]) -> Vec<[f64; 3]> {
         let (g, m) = (&self.geometry, &self.params.method);
         let p = &self.scene.particles;
         let (kind, pos) = (&p.kind, &p.pos);
@@ -596,8 +656,12 @@ impl Simulation {
         let pairs = self.pairs.view(&self.search.lists);
         // docs/method.md §6: the positive self term and the renormalised difference part.
         let paper = m.gradient_self_term == SelfTerm::Signed && m.gradient == GradientForm::Paper;
-        vel.par_iter_mut().enumerate().for_each(|(i, v)| {
-            if kind[i].is_fluid() {
+        (0..p.len())
+            .into_par_iter()
+            .map(|i| {
+                if !kind[i].is_fluid() {
+                    return [0.0; 3];
+                }
                 let (pairs, pi) = (pairs.all(self.row_of[i] as usize), pressure[i]);
                 let gr = if paper {
                     method::gradient(g, pairs, &pos[i], pos, pi, pressure, m.clamp_lambda)
@@ -615,11 +679,29 @@ impl Simulation {
                         form,
                     )
                 };
+                [fac * gr[0], fac * gr[1], fac * gr[2]]
+            })
+            .collect()
+    }
+
+    /// Corrector: v^{n+1} = v* - dt / (rho V) G(p) for fluid (eq. 6's gradient, docs/method.md §3), then the collision
+    /// remedy; an error, before anything is written back, if a speed is above the limit or not finite.
+    fn correct(
+        &self,
+        dt: f64,
+        mut vel: Vec<[f64; 3]>,
+        pressure: &[f64],
+    ) -> Result<Vec<[f64; 3]>, SimError> {
+        let m = &self.params.method;
+        let kind = &self.scene.particles.kind;
+        let change = self.pressure_change(dt, pressure);
+        vel.par_iter_mut()
+            .zip(change.par_iter())
+            .for_each(|(v, d)| {
                 for k in 0..3 {
-                    v[k] -= fac * gr[k];
+                    v[k] -= d[k];
                 }
-            }
-        });
+            });
         if m.collision {
             self.collide(&mut vel);
         }

@@ -187,6 +187,13 @@ impl RowInputs<'_> {
         }
     }
 
+    /// Unknown `me`'s right-hand side alone, u the velocity given as `vstar`.
+    pub(super) fn source(&self, me: usize) -> f64 {
+        let mut out = (0.0, 0.0, 0.0);
+        self.row_with(me, &mut out, |_, _| {});
+        out.0
+    }
+
     /// D_i(u) / V of unknown `me`, u the velocity given as `vstar`, and its coverage S_i (the
     /// projection's diagnostics).
     pub(super) fn divergence(&self, me: usize) -> (f64, f64) {
@@ -297,6 +304,8 @@ pub(super) struct SolveInputs<'a> {
     pub step: u64,
     /// With `clip_solve = "active_set"`, the unknowns the clipping applies to (docs/method.md §6).
     pub clampable: Option<&'a [bool]>,
+    /// Where the solve starts instead of the warm start.
+    pub guess: Option<&'a [f64]>,
 }
 
 impl PressureSolve {
@@ -394,7 +403,10 @@ impl PressureSolve {
         inp: &SolveInputs,
     ) -> (Vec<f64>, SolveStats) {
         let n = inp.unknowns.len();
-        let mut x = self.warm_start(inp.unknowns, inp.particles);
+        let mut x = match inp.guess {
+            Some(g) => g.to_vec(),
+            None => self.warm_start(inp.unknowns, inp.particles),
+        };
         let guess = if self.record_system {
             x.clone()
         } else {

@@ -475,3 +475,20 @@ fn the_active_set_keeps_eq_6_wherever_the_pressure_is_positive() {
     );
     assert!(eh < 1e-6, "active set: eq. 6 off by {eh} of the source");
 }
+
+#[test]
+fn the_reachable_source_keeps_still_water_hydrostatic() {
+    // Gravity's source is one the gradient reaches: solved again from the divergence its pressure's
+    // gradient removes, the pressure is still rho g (h - z).
+    let method = "wall_pressure = \"extrapolated\"\npressure_source = \"reachable\"";
+    for steps in [20, 200] {
+        let reach = floor_wall_error(&still_water_2d(method, "cubic"), steps);
+        let case = floor_wall_error(
+            &still_water_2d("wall_pressure = \"extrapolated\"", "cubic"),
+            steps,
+        );
+        eprintln!("{steps} steps: floor walls against rho g (h - z): reachable {reach:.4}, divergence {case:.4}");
+        // Measured: 0.7 % and 2.5 % (the divergence's: 2.1 % and 2.4 %).
+        assert!(reach < 0.03, "{steps} steps: {reach}");
+    }
+}
