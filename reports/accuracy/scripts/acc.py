@@ -206,7 +206,12 @@ def mean_hw(v):
 
 
 def load_run(name):
+    """A finished run's probe series and summary; OSError if it has not finished (its probes.csv may
+    still be being written) or does not exist."""
     out = os.path.join(RUNS, name)
+    done = [f for f in ("summary.txt", "simulate.json") if os.path.exists(os.path.join(out, f))]
+    if not done:
+        raise OSError(f"{out}: no summary.txt or simulate.json (not finished yet, or not run)")
     d = np.genfromtxt(os.path.join(out, "probes.csv"), delimiter=",", names=True)
     if os.path.exists(os.path.join(out, "summary.txt")):
         text = open(os.path.join(out, "summary.txt")).read()
@@ -222,7 +227,9 @@ def completed_trials(name, n):
     for k in range(1, n + 1):
         try:
             d, s = load_run(f"{name}_t{k}")
-        except OSError:
+        except OSError as e:
+            if os.path.isdir(os.path.join(RUNS, f"{name}_t{k}")):
+                print(f"{name}_t{k}: skipped, {e}")
             continue
         if s.get("error"):
             print(f"{name}_t{k}: {s['error'].splitlines()[0]}")
