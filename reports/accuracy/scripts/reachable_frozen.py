@@ -21,25 +21,14 @@ import sys
 
 import numpy as np
 
-import operators as op
 import spectrum as s
 
 path, first, last = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 D = float(sys.argv[4]) if len(sys.argv) > 4 else 0.01
-rho = 1000.0
-g = op.Geometry(D)
 for idx in range(first, last + 1):
-    fl, v, w, t, dt = s.snapshot_state(path, idx)
-    tank_x = float(w[:, 0].max()) - 2.5 * D
-    o = op.Operators(g, fl, w, gradient="renormalized_bounded", walls_mode="extrapolated",
-                     divergence="free_slip", tank=(tank_x, 0.6))
-    u = v.copy()
-    u[:, 1] -= 9.81 * dt
-    u = u.reshape(-1)
-    rhs = rho / dt * (o.D @ u) + o.extra
-    # The realised operator: D G / V in the fluid rows, the walls' extrapolation rows as in L.
-    Ad = o.L.copy()
-    Ad[o.is_fluid] = (o.D @ o.G / g.V)[o.is_fluid]
+    c = s.CaseProjection(path, idx, D)
+    o, g, rhs, t, tank_x = c.o, c.g, c.rhs, c.t, c.tank_x
+    Ad = c.realised
     Linv = np.linalg.inv(o.L)
     A = Ad @ Linv
     if idx == first:
@@ -57,9 +46,7 @@ for idx in range(first, last + 1):
             print(f"  A = {re[k]:.3f}: mostly ({share:.0%} in 4 rows) at x = {o.x[top[0], 0]:.3f} m, "
                   f"z = {o.x[top[0], 1]:.3f} m (the far wall at {tank_x:.3f} m), its two largest rows "
                   f"{gap / D:.2f} D apart, fluid {bool(o.is_fluid[top[0]])} / {bool(o.is_fluid[top[1]])}")
-    surf = o.is_fluid & (o.surface > 0.05 * g.A / g.R)
-    inner = o.is_fluid & ~surf
-    xf = o.x[o.is_fluid]
+    inner = c.inner
     sources = {
         "case": rhs,
         "reachable": A @ rhs,
@@ -67,12 +54,10 @@ for idx in range(first, last + 1):
     }
     for name, b in sources.items():
         p = Linv @ b
-        left = o.D @ (u - dt / (rho * g.V) * (o.G @ p))
+        left = o.D @ c.corrected(p)
         pf = p[o.is_fluid]
-        near = []
-        for z in (0.003, 0.015, 0.030):
-            m = np.hypot(xf[:, 0] - tank_x, xf[:, 1] - z) <= 1.5 * D
-            near.append(f"{pf[m].mean():.0f} / {np.maximum(pf[m], 0).mean():.0f}" if m.any() else "-")
+        near = [f"{q.mean():.0f} / {np.maximum(q, 0).mean():.0f}" if q is not None else "-"
+                for q in c.beside_sensors(p)]
         print(f"{idx} t = {t:.2f} s {name:9s}: left {np.sqrt(np.mean(left[inner] ** 2)) / g.V:.3f} 1/s, "
               f"max |p| {np.abs(pf).max():.0f} Pa, negative {np.mean(pf < 0):.3f}; beside sensors 1-3 "
               + ", ".join(near) + " Pa")

@@ -186,3 +186,42 @@ def persistence_report(path, idx, variants=VARIANTS):
         rows = persistence(o, v, dt)
         print(f"  {name}: " + "; ".join(f"k={n}: div fluid {a:.3g} walls {b:.3g} 1/s, |p| walls {c:.0f} fluid {e:.0f}"
                                          for n, a, b, c, e in rows))
+
+
+class CaseProjection:
+    """One snapshot of a 2D run under the case's operators (the bounded renormalised gradient,
+    extrapolated walls, free-slip divergence): v* = v - g dt, the source (rho / dt) D v* + e, the
+    realised operator (D G / V in the fluid rows, the walls' extrapolation rows as in L), and the
+    interior and free-surface fluid rows (exact_frozen.py, reachable_frozen.py)."""
+
+    rho = 1000.0
+
+    def __init__(self, path, idx, D):
+        fl, v, w, self.t, self.dt = snapshot_state(path, idx)
+        self.D, self.g = D, op.Geometry(D)
+        self.tank_x = float(w[:, 0].max()) - 2.5 * D
+        o = self.o = op.Operators(self.g, fl, w, gradient="renormalized_bounded", walls_mode="extrapolated",
+                                  divergence="free_slip", tank=(self.tank_x, 0.6))
+        u = v.copy()
+        u[:, 1] -= 9.81 * self.dt
+        self.u = u.reshape(-1)
+        self.rhs = self.rho / self.dt * (o.D @ self.u) + o.extra
+        self.realised = o.L.copy()
+        self.realised[o.is_fluid] = (o.D @ o.G / self.g.V)[o.is_fluid]
+        self.surf = o.is_fluid & (o.surface > 0.05 * self.g.A / self.g.R)
+        self.inner = o.is_fluid & ~self.surf
+
+    def corrected(self, p):
+        """v^{n+1} = v* - dt / (rho V) G p."""
+        return self.u - self.dt / (self.rho * self.g.V) * (self.o.G @ p)
+
+    def beside_sensors(self, p):
+        """The fluid pressures within 1.5 D of the sensors at 3, 15 and 30 mm on the far wall (None
+        where there is no fluid)."""
+        o = self.o
+        xf, pf = o.x[o.is_fluid], p[o.is_fluid]
+        out = []
+        for z in (0.003, 0.015, 0.030):
+            m = np.hypot(xf[:, 0] - self.tank_x, xf[:, 1] - z) <= 1.5 * self.D
+            out.append(pf[m] if m.any() else None)
+        return out
