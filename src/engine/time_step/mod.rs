@@ -510,10 +510,7 @@ impl Simulation {
             method: &self.params.method,
             rho: self.params.fluid.rho,
             dt,
-            unknowns: Unknowns {
-                rows: unknown_rows,
-                particle_of_row: &self.search.lists.rows,
-            },
+            unknowns: self.unknowns(unknown_rows),
             pairs: self.pairs.view(&self.search.lists),
             kind: &p.kind,
             pos: &p.pos,
@@ -554,39 +551,45 @@ impl Simulation {
         ))
     }
 
-    /// Every particle's pressure from the solve's unknowns, unclipped (0 where not an unknown).
-    fn particle_pressure(&self, x: &[f64], unknown_rows: &[u32]) -> Vec<f64> {
-        let unknowns = Unknowns {
+    /// The step's unknowns (fluid and active wall rows, in particle order) as the solve reads them.
+    fn unknowns<'a>(&'a self, unknown_rows: &'a [u32]) -> Unknowns<'a> {
+        Unknowns {
             rows: unknown_rows,
             particle_of_row: &self.search.lists.rows,
-        };
-        let mut pressure = vec![0.0; self.scene.particles.len()];
-        for (u, &xu) in x.iter().enumerate() {
-            pressure[unknowns.particle(u)] = xu;
         }
-        pressure
+    }
+
+    /// Every particle's value from the solve's unknowns x, `value(u, i, x_u)` for unknown u of
+    /// particle i (0 where a particle is not an unknown).
+    fn per_particle(
+        &self,
+        x: &[f64],
+        unknown_rows: &[u32],
+        value: impl Fn(usize, usize, f64) -> f64,
+    ) -> Vec<f64> {
+        let unknowns = self.unknowns(unknown_rows);
+        let mut out = vec![0.0; self.scene.particles.len()];
+        for (u, &xu) in x.iter().enumerate() {
+            let i = unknowns.particle(u);
+            out[i] = value(u, i, xu);
+        }
+        out
+    }
+
+    /// Every particle's pressure from the solve's unknowns, unclipped (0 where not an unknown).
+    fn particle_pressure(&self, x: &[f64], unknown_rows: &[u32]) -> Vec<f64> {
+        self.per_particle(x, unknown_rows, |_, _, xu| xu)
     }
 
     /// The pressure of every particle as the step keeps it (0 where not an unknown, clipped at 0 with
     /// `clip_negative_pressure`, docs/method.md §6).
     fn kept_pressure(&self, x: &[f64], system: &Assembled, unknown_rows: &[u32]) -> Vec<f64> {
-        let p = &self.scene.particles;
-        let unknowns = Unknowns {
-            rows: unknown_rows,
-            particle_of_row: &self.search.lists.rows,
-        };
-        let (clip, scope) = (
-            self.params.method.clip_negative_pressure,
-            self.params.method.clip_scope,
-        );
-        let mut pressure = vec![0.0; p.len()];
-        for (u, &xu) in x.iter().enumerate() {
-            let i = unknowns.particle(u);
-            let fluid = p.kind[i].is_fluid();
-            pressure[i] =
-                method::kept_pressure(&self.geometry, xu, clip, scope, fluid, system.coverage[u]);
-        }
-        pressure
+        let (m, kind) = (&self.params.method, &self.scene.particles.kind);
+        let (clip, scope) = (m.clip_negative_pressure, m.clip_scope);
+        self.per_particle(x, unknown_rows, |u, i, xu| {
+            let fluid = kind[i].is_fluid();
+            method::kept_pressure(&self.geometry, xu, clip, scope, fluid, system.coverage[u])
+        })
     }
 
     /// Solves the pressure system (eq. 6, docs/method.md §4) from the warm start or `guess`; the
@@ -598,6 +601,7 @@ impl Simulation {
         guess: Option<&[f64]>,
     ) -> Result<(Vec<f64>, SolveStats), SimError> {
         let p = &self.scene.particles;
+        // Built from the field, not `self.unknowns`: the solve below borrows `self.pressure` mutably.
         let unknowns = Unknowns {
             rows: unknown_rows,
             particle_of_row: &self.search.lists.rows,
